@@ -1,0 +1,83 @@
+"""Coupling beta_t in [0, 1]: how much the Learner trusts the Teacher at this state.
+
+Every coupling is a pure function of per-sample tensors, so it can be tested on hand-built vectors:
+  agreement (MAGIC, Eq. 2)  beta = max(0, cos(grad_g Q_task, v_T)),  v_T = J^T v~_T
+  threshold (A5)           beta = 1[R_T > threshold]
+  advantage (A6)           beta = sigmoid((Q_task(s, g + eps v_T/|v_T|) - Q_task(s, g)) / temperature)
+  fixed                    beta = beta_fixed
+  none (A1)                beta = 0
+During warm-up (the first N_warm Learner updates) every coupling returns beta_0: the critic is not yet
+informative enough to reject the Teacher.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+from torch import Tensor, nn
+
+
+@dataclass
+class CouplingInputs:
+    """What a coupling may look at, per sample (B, ...). Fields a coupling does not need may be None."""
+
+    grad_q_task: Tensor | None = None  # (B, 10) grad_g Q_task(s, g)
+    teacher_direction: Tensor | None = None  # (B, 10) v_T = J^T v~_T in subgoal space
+    teacher_reward: Tensor | None = None  # (B,) R_T(s, tau)
+    q_task: Callable[[Tensor], Tensor] | None = None  # g -> Q_task(s, g) (B,), for the advantage coupling
+    subgoal: Tensor | None = None  # (B, 10) g
+
+
+def _need(x, name: str, coupling: str):
+    if x is None:
+        raise ValueError(f"coupling {coupling!r} needs {name}")
+    return x
+
+
+def agreement(inputs: CouplingInputs, **_) -> Tensor:
+    grad_q = _need(inputs.grad_q_task, "grad_q_task", "agreement")
+    v_t = _need(inputs.teacher_direction, "teacher_direction", "agreement")
+    return nn.functional.cosine_similarity(grad_q, v_t, dim=-1, eps=1e-8).clamp_min(0.0)
+
+
+def threshold(inputs: CouplingInputs, threshold: float = 0.0, **_) -> Tensor:
+    r = _need(inputs.teacher_reward, "teacher_reward", "threshold")
+    return (r > threshold).to(r.dtype)
+
+
+def advantage(inputs: CouplingInputs, step_size: float = 0.1, temperature: float = 0.1, **_) -> Tensor:
+    q = _need(inputs.q_task, "q_task", "advantage")
+    g = _need(inputs.subgoal, "subgoal", "advantage")
+    v_t = _need(inputs.teacher_direction, "teacher_direction", "advantage")
+    step = step_size * v_t / v_t.norm(dim=-1, keepdim=True).clamp_min(1e-8)
+    return torch.sigmoid((q(g + step) - q(g)) / temperature)
+
+
+def fixed(inputs: CouplingInputs, beta_fixed: float = 1.0, batch_size: int | None = None, **_) -> Tensor:
+    like = next(x for x in (inputs.teacher_reward, inputs.grad_q_task, inputs.subgoal) if x is not None)
+    return torch.full((like.shape[0],), beta_fixed, dtype=like.dtype, device=like.device)
+
+
+def none(inputs: CouplingInputs, **kw) -> Tensor:
+    return fixed(inputs, beta_fixed=0.0)
+
+
+COUPLINGS: dict[str, Callable[..., Tensor]] = {
+    "agreement": agreement,
+    "threshold": threshold,
+    "advantage": advantage,
+    "fixed": fixed,
+    "none": none,
+}
+
+
+def coupling_beta(kind: str, inputs: CouplingInputs, step: int, warmup_steps: int, beta_0: float,
+                  **params) -> Tensor:
+    """beta_t per sample (B,), detached: beta weighs the Teacher's reward, it is not optimised."""
+    if kind not in COUPLINGS:
+        raise ValueError(f"unknown coupling {kind!r}; choose one of {sorted(COUPLINGS)}")
+    if step < warmup_steps and kind != "none":
+        return fixed(inputs, beta_fixed=beta_0).detach()
+    return COUPLINGS[kind](inputs, **params).detach()

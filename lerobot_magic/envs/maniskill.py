@@ -1,0 +1,167 @@
+"""ManiSkill3 environments seen the way LeRobot sees robots: the one place that turns ManiSkill
+observations into LeRobot feature keys. The recorder (demos -> LeRobotDataset), the `maniskill` eval
+env type and the online loop all go through `ObservationAdapter`, so a dataset and a rollout can
+never disagree on a key, a frame or a unit.
+
+Frames: everything geometric is expressed in the robot *base* frame, because that is the frame in
+which `pd_ee_pose` takes its targets and in which a real arm reports its TCP. ManiSkill reports
+`tcp_pose` / `obj_pose` / `goal_pos` in the world frame; the adapter maps them with the inverse of
+the robot root pose.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from lerobot_magic import se3
+
+# Feature keys, shared with the policy. `observation.tcp_pose` stays un-normalised (see DESIGN.md).
+OBS_STATE = "observation.state"
+OBS_TCP_POSE = "observation.tcp_pose"
+OBS_ENV_STATE = "observation.environment_state"
+OBS_IMAGES_PREFIX = "observation.images."
+ACTION = "action"
+
+# The control mode whose actions are SE(3) targets: xyz + Euler XYZ in the base frame, + gripper.
+CONTROL_MODE = "pd_ee_pose"
+GRIPPER_OPEN, GRIPPER_CLOSED = 1.0, -1.0
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """Per-task facts the rest of the project needs."""
+
+    env_id: str
+    description: str  # natural-language task string stored in datasets and given to policies
+    # `extra` observation entries that form observation.environment_state, with their kind:
+    # "pose" (7: xyz + wxyz, mapped to the base frame), "position" (3, mapped), "vector" (3, rotated).
+    env_state: tuple[tuple[str, str], ...]
+    max_episode_steps: int  # used for collection and evaluation (ManiSkill's own default may be shorter)
+
+
+TASKS: dict[str, TaskSpec] = {
+    "PickCube-v1": TaskSpec(
+        env_id="PickCube-v1",
+        description="Pick up the red cube and move it to the green goal position.",
+        env_state=(("obj_pose", "pose"), ("goal_pos", "position")),
+        max_episode_steps=100,
+    ),
+}
+
+
+def task_spec(task: str) -> TaskSpec:
+    if task not in TASKS:
+        raise ValueError(f"Unknown ManiSkill task {task!r}; supported: {sorted(TASKS)}")
+    return TASKS[task]
+
+
+def ensure_vulkan_icd() -> None:
+    """Point Vulkan at the project's CPU lavapipe when no ICD was chosen and the project has one.
+
+    `make test` installs Mesa's lavapipe into `.vulkan/` (see scripts/setup_vulkan.sh); on a machine
+    with a GPU driver the variable is left alone and SAPIEN uses the GPU.
+    """
+    if os.environ.get("VK_ICD_FILENAMES"):
+        return
+    here = os.path.dirname(os.path.abspath(__file__))
+    for root in (os.getcwd(), os.path.abspath(os.path.join(here, "..", ".."))):
+        icd = os.path.join(root, ".vulkan", "lvp_icd.json")
+        if os.path.exists(icd) and not os.path.exists("/usr/share/vulkan/icd.d/nvidia_icd.json"):
+            os.environ["VK_ICD_FILENAMES"] = icd
+            return
+
+
+def make_maniskill_env(
+    task: str,
+    obs_mode: str = "state",
+    num_envs: int = 1,
+    sim_backend: str = "physx_cpu",
+    render_mode: str | None = None,
+    max_episode_steps: int | None = None,
+    **kwargs,
+):
+    """gym.make for a ManiSkill task in our control mode. obs_mode "state" or "rgb" (the adapter
+    reads ManiSkill's *_dict variants underneath)."""
+    ensure_vulkan_icd()
+    import gymnasium as gym
+    import mani_skill.envs  # noqa: F401  (registers the tasks)
+
+    spec = task_spec(task)
+    if obs_mode not in ("state", "rgb"):
+        raise ValueError(f"obs_mode must be 'state' or 'rgb'; got {obs_mode!r}")
+    return gym.make(
+        spec.env_id,
+        obs_mode="state_dict" if obs_mode == "state" else "rgb",
+        control_mode=CONTROL_MODE,
+        num_envs=num_envs,
+        sim_backend=sim_backend,
+        render_mode=render_mode,
+        max_episode_steps=max_episode_steps or spec.max_episode_steps,
+        **kwargs,
+    )
+
+
+class ObservationAdapter:
+    """ManiSkill observation dict (batched torch) -> LeRobot-keyed numpy arrays (batched).
+
+    observation.state             (N, 18)  qpos (9) + qvel (9)
+    observation.tcp_pose          (N, 7)   TCP xyz + quaternion wxyz, base frame
+    observation.environment_state (N, D)   task objects, base frame (state mode only)
+    observation.images.<camera>   (N, H, W, 3) uint8 (rgb mode only)
+    """
+
+    def __init__(self, env, task: str, obs_mode: str):
+        self.env = env.unwrapped
+        self.spec = task_spec(task)
+        self.obs_mode = obs_mode
+
+    def base_from_world(self) -> torch.Tensor:
+        root = self.env.agent.robot.pose.raw_pose  # (N, 7) world pose of the robot base
+        return se3.pose_inverse(se3.pose_from_pos_quat(root.double()))
+
+    def to_base_pose(self, world_pose: torch.Tensor) -> torch.Tensor:
+        return se3.pose_to_pos_quat(self.base_from_world() @ se3.pose_from_pos_quat(world_pose.double()))
+
+    def to_base_position(self, world_pos: torch.Tensor) -> torch.Tensor:
+        T = self.base_from_world()
+        return (T[:, :3, :3] @ world_pos.double()[..., None]).squeeze(-1) + T[:, :3, 3]
+
+    def to_base_vector(self, world_vec: torch.Tensor) -> torch.Tensor:
+        return (self.base_from_world()[:, :3, :3] @ world_vec.double()[..., None]).squeeze(-1)
+
+    def __call__(self, obs: dict) -> dict[str, np.ndarray]:
+        agent, extra = obs["agent"], obs["extra"]
+        out = {
+            OBS_STATE: torch.cat([agent["qpos"], agent["qvel"]], dim=-1),
+            OBS_TCP_POSE: self.to_base_pose(extra["tcp_pose"]),
+        }
+        if self.obs_mode == "state":
+            convert = {"pose": self.to_base_pose, "position": self.to_base_position, "vector": self.to_base_vector}
+            parts = []
+            for key, kind in self.spec.env_state:
+                if key not in extra:
+                    raise KeyError(f"{self.spec.env_id}: observation extra lacks {key!r}; has {sorted(extra)}")
+                parts.append(convert[kind](extra[key]))
+            out[OBS_ENV_STATE] = torch.cat(parts, dim=-1)
+        else:
+            for cam, data in obs["sensor_data"].items():
+                out[OBS_IMAGES_PREFIX + cam] = data["rgb"]
+        return {
+            k: v.cpu().numpy().astype(np.uint8 if k.startswith(OBS_IMAGES_PREFIX) else np.float32)
+            for k, v in out.items()
+        }
+
+    def feature_shapes(self, obs: dict) -> dict[str, tuple[int, ...]]:
+        return {k: tuple(v.shape[1:]) for k, v in self(obs).items()}
+
+
+def pose_to_action(pos_quat: np.ndarray | torch.Tensor, gripper: np.ndarray | torch.Tensor) -> np.ndarray:
+    """Base-frame TCP pose (N, 7) + gripper (N,) -> pd_ee_pose action (N, 7): xyz, Euler XYZ, gripper."""
+    pq = torch.as_tensor(pos_quat, dtype=torch.float64)
+    euler = se3.matrix_to_euler_xyz(se3.quaternion_to_matrix(pq[..., 3:]))
+    grip = torch.as_tensor(gripper, dtype=torch.float64).reshape(*pq.shape[:-1], 1)
+    return torch.cat([pq[..., :3], euler, grip], dim=-1).float().numpy()

@@ -1,0 +1,70 @@
+"""The Brain's dual critic: Q_task learns from R_env only, Q_shaped from R_env + beta_t R_T.
+
+Each is a twin Q (clipped double Q, Fujimoto et al. 2018) over (s, g) with a Polyak-averaged target.
+Segments are the critic's time step: one transition spans H env steps, so rewards are discounted
+within the segment and the bootstrap uses gamma^H.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import Tensor, nn
+
+from lerobot_magic.nn import mlp
+from lerobot_magic.segments import SUBGOAL_DIM
+
+
+class TwinQ(nn.Module):
+    def __init__(self, state_dim: int, hidden_dim: int, num_layers: int = 2):
+        super().__init__()
+        self.q1 = mlp(state_dim + SUBGOAL_DIM, hidden_dim, 1, num_layers, layer_norm=True)
+        self.q2 = mlp(state_dim + SUBGOAL_DIM, hidden_dim, 1, num_layers, layer_norm=True)
+
+    def forward(self, s: Tensor, g: Tensor) -> Tensor:
+        """(2, B): both heads."""
+        x = torch.cat([s, g], dim=-1)
+        return torch.stack([self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)])
+
+
+class DualCritic(nn.Module):
+    def __init__(self, state_dim: int, hidden_dim: int, num_layers: int = 2):
+        super().__init__()
+        self.q_task = TwinQ(state_dim, hidden_dim, num_layers)
+        self.q_shaped = TwinQ(state_dim, hidden_dim, num_layers)
+        self.q_task_target = copy.deepcopy(self.q_task).requires_grad_(False)
+        self.q_shaped_target = copy.deepcopy(self.q_shaped).requires_grad_(False)
+
+    @torch.no_grad()
+    def update_targets(self, tau: float) -> None:
+        for net, target in ((self.q_task, self.q_task_target), (self.q_shaped, self.q_shaped_target)):
+            for p, p_t in zip(net.parameters(), target.parameters()):
+                p_t.lerp_(p, tau)
+
+    def task_value_gradient(self, s: Tensor, g: Tensor) -> Tensor:
+        """grad_g min(Q_task^1, Q_task^2) at (s, g): the direction of increasing task value."""
+        g = g.detach().requires_grad_(True)
+        with torch.enable_grad():
+            q = self.q_task(s.detach(), g).min(0).values
+            (grad,) = torch.autograd.grad(q.sum(), g)
+        return grad
+
+
+def segment_return(rewards: Tensor, gamma: float, is_pad: Tensor | None = None) -> Tensor:
+    """sum_k gamma^k r_k over a segment's H rewards (B, H); padded steps (after the episode) count 0."""
+    if is_pad is not None:
+        rewards = rewards.masked_fill(is_pad, 0.0)
+    discounts = gamma ** torch.arange(rewards.shape[-1], device=rewards.device, dtype=rewards.dtype)
+    return (rewards * discounts).sum(-1)
+
+
+def td_target(reward: Tensor, done: Tensor, next_q: Tensor, gamma_h: float) -> Tensor:
+    """r + gamma^H (1 - done) min_i Q'_i; `next_q` is (2, B) from the target twin. Truncation is not
+    termination: callers pass done = terminated only, so time-outs still bootstrap."""
+    return reward + gamma_h * (1.0 - done.float()) * next_q.min(0).values
+
+
+def td_loss(q: Tensor, target: Tensor) -> Tensor:
+    """Mean squared TD error summed over the twin heads; q (2, B), target (B,)."""
+    return (q - target.detach()[None]).pow(2).mean(1).sum()

@@ -1,0 +1,58 @@
+"""Trajectory segments tau and subgoals g: the one representation the Muscle generates, the Teacher
+scores and the coupling differentiates through.
+
+A segment is H (default 16) end-effector targets in the robot base frame, each encoded as 10 numbers
+    [ (p_k - p_now) / position_scale  (3),  6-D rotation of R_k (6),  gripper_k (1) ]
+- positions are relative to the current TCP position, so a segment means the same motion wherever the
+  arm starts (translation invariance), and are divided by `position_scale` (metres per unit) so they
+  are O(1) like the other entries;
+- rotations stay absolute (grasp yaw must match the object's yaw, which is absolute) and use the
+  continuous 6-D representation of Zhou et al., whose columns keep their geometric meaning: we never
+  normalise them per coordinate (see DESIGN.md);
+- the subgoal g in R^10 is the *last* pose of the segment in the same encoding.
+
+Robot commands are `pd_ee_pose` actions (x, y, z, Euler XYZ, gripper); `segment_to_actions` is the
+exact inverse of `actions_to_segment` up to Gram-Schmidt of the 6-D part.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from lerobot_magic import se3
+
+POSE_DIM = 10  # xyz (3) + 6-D rotation (6) + gripper (1)
+SUBGOAL_DIM = POSE_DIM
+ACTION_DIM = 7  # pd_ee_pose: xyz (3) + Euler XYZ (3) + gripper (1)
+
+
+def actions_to_segment(actions: Tensor, tcp_pose: Tensor, position_scale: float) -> Tensor:
+    """(B, H, 7) pd_ee_pose actions + (B, 7) current TCP pose (xyz, wxyz) -> tau (B, H, 10)."""
+    if actions.shape[-1] != ACTION_DIM:
+        raise ValueError(f"actions must have last dim {ACTION_DIM} (pd_ee_pose); got {tuple(actions.shape)}")
+    if tcp_pose.shape[-1] != 7:
+        raise ValueError(f"tcp_pose must have last dim 7 (xyz + wxyz); got {tuple(tcp_pose.shape)}")
+    rel_pos = (actions[..., :3] - tcp_pose[:, None, :3]) / position_scale
+    rot6 = se3.matrix_to_rotation_6d(se3.euler_xyz_to_matrix(actions[..., 3:6]))
+    return torch.cat([rel_pos, rot6, actions[..., 6:7]], dim=-1)
+
+
+def segment_to_actions(tau: Tensor, tcp_pose: Tensor, position_scale: float) -> Tensor:
+    """Inverse of `actions_to_segment`: tau (B, H, 10) -> (B, H, 7) commands; gripper clipped to [-1, 1]."""
+    if tau.shape[-1] != POSE_DIM:
+        raise ValueError(f"tau must have last dim {POSE_DIM}; got {tuple(tau.shape)}")
+    pos = tcp_pose[:, None, :3] + tau[..., :3] * position_scale
+    euler = se3.matrix_to_euler_xyz(se3.rotation_6d_to_matrix(tau[..., 3:9]))
+    return torch.cat([pos, euler, tau[..., 9:10].clamp(-1.0, 1.0)], dim=-1)
+
+
+def subgoal_of(tau: Tensor) -> Tensor:
+    """The subgoal a segment reaches: its last pose, (B, H, 10) -> (B, 10)."""
+    return tau[:, -1]
+
+
+def segment_poses(tau: Tensor, tcp_pose: Tensor, position_scale: float) -> Tensor:
+    """tau -> (B, H, 4, 4) absolute base-frame poses, for visualisation and SE(3) perturbations."""
+    pos = tcp_pose[:, None, :3] + tau[..., :3] * position_scale
+    return se3.make_pose(se3.rotation_6d_to_matrix(tau[..., 3:9]), pos)

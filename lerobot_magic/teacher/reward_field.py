@@ -1,0 +1,84 @@
+"""The Teacher: an inverse reward field over (state, segment), R_T = l_EBM R_EBM + l_FM R_FM clipped to
+[-R_max, R_max], with the FM head's velocity as the directional signal v~_T.
+
+The Teacher reads low-dimensional observations through its own encoder (it is a separate player of
+the game, not a head on the Learner's Eye), so the Learner's updates never move the reward it is
+scored by.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from lerobot_magic.nn import mlp
+from lerobot_magic.segments import POSE_DIM
+from lerobot_magic.teacher.ebm import EnergyHead, infonce_loss
+from lerobot_magic.teacher.fm_head import FlowHead
+from lerobot_magic.teacher.negatives import naive_negatives, structured_negatives
+
+
+@dataclass
+class TeacherWeights:
+    lambda_ebm: float = 1.0
+    lambda_fm: float = 1.0
+    reward_clip: float = 5.0  # R_max
+    negatives: str = "structured"  # "structured" (K=4 kinds) or "naive" (A7)
+    temperature: float = 0.1  # InfoNCE temperature; R_EBM = -E / temperature
+    energy_reg: float = 1.0  # weight of mean(E^2): InfoNCE ignores a common shift of E, this pins E near 0
+
+
+class Teacher(nn.Module):
+    def __init__(self, obs_dim: int, horizon: int, hidden_dim: int, state_dim: int, position_scale: float,
+                 weights: TeacherWeights, num_layers: int = 3):
+        super().__init__()
+        if weights.negatives not in ("structured", "naive"):
+            raise ValueError(f"teacher negatives must be 'structured' or 'naive'; got {weights.negatives!r}")
+        self.weights = weights
+        self.position_scale = position_scale
+        segment_dim = horizon * POSE_DIM
+        self.encoder = mlp(obs_dim, hidden_dim, state_dim, num_layers=2, layer_norm=True)
+        self.ebm = EnergyHead(state_dim, segment_dim, hidden_dim, num_layers)
+        self.fm = FlowHead(state_dim, segment_dim, hidden_dim, num_layers)
+
+    def loss(self, obs: Tensor, tau: Tensor, tau_shifted: Tensor) -> tuple[Tensor, dict]:
+        """InfoNCE on the EBM head + flow matching on the FM head, both on expert segments."""
+        s = self.encoder(obs)
+        if self.weights.negatives == "structured":
+            negatives = structured_negatives(tau, tau_shifted, self.position_scale)
+        else:
+            negatives = naive_negatives(tau)
+        energy_pos, energy_neg = self.ebm(s, tau), self.ebm(s, negatives)
+        nce, nce_info = infonce_loss(energy_pos, energy_neg, self.weights.temperature)
+        # Without this the energies drift together and R_EBM walks into the clip (seen in training).
+        energy_reg = self.weights.energy_reg * (energy_pos.pow(2).mean() + energy_neg.pow(2).mean())
+        fm_loss, fm_info = self.fm.loss(s, tau)
+        info = {**nce_info, **fm_info, "energy_reg": energy_reg.item()}
+        with torch.no_grad():  # how far the learned reward separates experts from each negative kind
+            r_pos = self.reward_from_features(s, tau)
+            r_neg = torch.stack([self.reward_from_features(s, negatives[:, k]) for k in range(negatives.shape[1])], 1)
+            info["reward_expert"] = r_pos.mean().item()
+            info["reward_margin"] = (r_pos[:, None] - r_neg).mean().item()
+        return nce + energy_reg + fm_loss, info
+
+    def reward_from_features(self, s: Tensor, tau: Tensor) -> Tensor:
+        w = self.weights
+        r = w.lambda_ebm * -self.ebm(s, tau) / w.temperature + w.lambda_fm * self.fm.reward(s, tau)
+        return r.clamp(-w.reward_clip, w.reward_clip)
+
+    def reward(self, obs: Tensor, tau: Tensor) -> Tensor:
+        """R_T(s, tau) (B,), clipped to [-R_max, R_max]."""
+        return self.reward_from_features(self.encoder(obs), tau)
+
+    def direction(self, obs: Tensor, tau: Tensor) -> Tensor:
+        """v~_T(s, tau) (B, H, 10): the FM head's velocity; with the FM head switched off (EBM-only,
+        ablation A2) the steepest descent of the energy, -grad_tau E, plays that role."""
+        s = self.encoder(obs)
+        if self.weights.lambda_fm > 0:
+            return self.fm.direction(s, tau)
+        tau = tau.detach().requires_grad_(True)
+        with torch.enable_grad():
+            (grad,) = torch.autograd.grad(self.ebm(s, tau).sum(), tau)
+        return -grad

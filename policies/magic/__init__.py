@@ -1,0 +1,13 @@
+"""LeRobot policy plugin `magic`.
+
+LeRobot imports this module because the distribution is named `lerobot_policy_magic`; importing it
+registers the policy config (`--policy.type=magic`) and the ManiSkill env type (`--env.type=maniskill`).
+"""
+
+from lerobot_magic.envs import lerobot_env as _lerobot_env  # noqa: F401  (registers --env.type=maniskill)
+
+from .configuration_magic import MagicConfig
+from .modeling_magic import MagicPolicy
+from .processor_magic import make_magic_pre_post_processors
+
+__all__ = ["MagicConfig", "MagicPolicy", "make_magic_pre_post_processors"]

@@ -1,0 +1,199 @@
+"""MagicPolicy: the LeRobot face of MAGIC. It wires the rooms of `lerobot_magic` together:
+
+    observation --Eye--> s_t --Brain--> g_t --Muscle--> tau_t (16 SE(3) targets) --> pd_ee_pose actions
+                                            Teacher(s_t, tau_t) --> R_T, v~_T
+                  grad_g Q_task  vs  J^T v~_T  --coupling--> beta_t --> Q_shaped's reward R_env + beta_t R_T
+
+`forward` is the offline objective that `lerobot-train --policy.type=magic` optimises (Teacher, Muscle,
+Brain and both critics at once, the Teacher on its own faster step size); `select_action` runs
+Eye -> Brain -> Muscle once per segment and serves the segment's steps from a queue.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import torch
+from torch import Tensor
+
+from lerobot.policies.pretrained import PreTrainedPolicy
+
+from lerobot_magic import se3
+from lerobot_magic.coupling import CouplingInputs, coupling_beta
+from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_STATE, OBS_TCP_POSE
+from lerobot_magic.learner.brain import Brain
+from lerobot_magic.learner.critics import DualCritic, segment_return, td_loss, td_target
+from lerobot_magic.learner.eye import Eye
+from lerobot_magic.learner.muscle import Muscle
+from lerobot_magic.segments import actions_to_segment, segment_to_actions, subgoal_of
+from lerobot_magic.teacher.reward_field import Teacher, TeacherWeights
+
+from .configuration_magic import MagicConfig
+
+REWARD = "next.reward"
+
+
+def tcp_features(tcp_pose: Tensor) -> Tensor:
+    """xyz + 6-D rotation: continuous, unlike the quaternion (q and -q are the same pose)."""
+    return torch.cat([tcp_pose[..., :3], se3.matrix_to_rotation_6d(se3.quaternion_to_matrix(tcp_pose[..., 3:]))], -1)
+
+
+class MagicPolicy(PreTrainedPolicy):
+    config_class = MagicConfig
+    name = "magic"
+
+    def __init__(self, config: MagicConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        c = config
+        state_dim = c.input_features[OBS_STATE].shape[0]
+        env_dim = c.input_features[OBS_ENV_STATE].shape[0] if c.has_env_state else 0
+        proprio_dim = state_dim + 9
+        self.eye = Eye(
+            c.eye_backbone, proprio_dim, env_dim if c.eye_backbone == "state" else 0, c.camera_keys,
+            c.feature_dim, c.hidden_dim,
+            vc1_kwargs=dict(img_size=c.vc1_img_size, embed_dim=c.vc1_embed_dim, depth=c.vc1_depth,
+                            num_heads=c.vc1_num_heads),
+            vc1_weights=c.vc1_weights, vc1_freeze=c.vc1_freeze,
+        )
+        self.brain = Brain(c.feature_dim, c.hidden_dim, c.num_layers, c.brain_flow_steps)
+        self.muscle = Muscle(c.feature_dim, c.horizon, c.hidden_dim, c.num_layers, c.muscle_flow_steps)
+        self.critic = DualCritic(c.feature_dim, c.hidden_dim)
+        self.teacher = Teacher(
+            proprio_dim + env_dim, c.horizon, c.hidden_dim, c.teacher_state_dim, c.position_scale,
+            TeacherWeights(c.lambda_ebm, c.lambda_fm, c.reward_clip, c.teacher_negatives), c.num_layers,
+        )
+        # Learner updates so far: drives the coupling's warm-up and is saved with the weights.
+        self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
+        self.reset()
+
+    # ------------------------------------------------------------------ LeRobot contract
+    def get_optim_params(self) -> list[dict]:
+        """Two timescales: the Teacher on alpha^T = teacher_lr, the Learner on alpha^L = optimizer_lr."""
+        teacher = list(self.teacher.parameters())
+        teacher_ids = {id(p) for p in teacher}
+        learner = [p for p in self.parameters() if p.requires_grad and id(p) not in teacher_ids]
+        return [{"params": learner}, {"params": teacher, "lr": self.config.teacher_lr}]
+
+    def reset(self):
+        self._action_queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
+
+    def update(self):
+        """Called by lerobot-train after every optimizer step."""
+        self.num_updates += 1
+        self.critic.update_targets(self.config.target_tau)
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """(B, H, 7) pd_ee_pose targets for the next segment."""
+        self.eval()
+        s = self.eye(*self._eye_inputs(batch))
+        g = self.brain.sample(s)
+        tau = self.muscle.sample(s, g)
+        return segment_to_actions(tau, batch[OBS_TCP_POSE], self.config.position_scale)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        if not self._action_queue:
+            chunk = self.predict_action_chunk(batch)[:, : self.config.n_action_steps]
+            self._action_queue.extend(chunk.transpose(0, 1))
+        return self._action_queue.popleft()
+
+    # ------------------------------------------------------------------ inputs
+    def _eye_inputs(self, obs: dict[str, Tensor]) -> tuple[Tensor, Tensor | None, dict[str, Tensor]]:
+        proprio = torch.cat([obs[OBS_STATE], tcp_features(obs[OBS_TCP_POSE])], dim=-1)
+        env_state = obs.get(OBS_ENV_STATE) if self.config.has_env_state else None
+        images = {k: obs[k] for k in self.config.camera_keys}
+        return proprio, env_state, images
+
+    def _teacher_obs(self, obs: dict[str, Tensor]) -> Tensor:
+        parts = [obs[OBS_STATE], tcp_features(obs[OBS_TCP_POSE])]
+        if self.config.has_env_state:
+            parts.append(obs[OBS_ENV_STATE])
+        return torch.cat(parts, dim=-1)
+
+    def _at_time(self, batch: dict[str, Tensor], index: int) -> dict[str, Tensor]:
+        keys = [OBS_STATE, OBS_TCP_POSE, *self.config.camera_keys]
+        if self.config.has_env_state:
+            keys.append(OBS_ENV_STATE)
+        missing = [k for k in keys if k not in batch]
+        if missing:
+            raise KeyError(f"MAGIC batch lacks {missing}; it has {sorted(batch)}")
+        return {k: batch[k][:, index] for k in keys}
+
+    # ------------------------------------------------------------------ offline objective
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        c = self.config
+        H = c.horizon
+        actions = batch[ACTION]
+        if actions.ndim != 3 or actions.shape[1] < H + c.time_shift:
+            raise ValueError(f"{ACTION!r} must be (B, >= {H + c.time_shift}, 7) (horizon + time_shift); "
+                             f"got {tuple(actions.shape)}")
+        obs_now, obs_next = self._at_time(batch, 0), self._at_time(batch, 1)
+        tcp_now = obs_now[OBS_TCP_POSE]
+        tau = actions_to_segment(actions[:, :H], tcp_now, c.position_scale)
+        tau_shifted = actions_to_segment(actions[:, c.time_shift : c.time_shift + H], tcp_now, c.position_scale)
+        g = subgoal_of(tau)
+
+        B = tau.shape[0]
+        both = {k: torch.cat([obs_now[k], obs_next[k]]) for k in obs_now}
+        s_now, s_next = self.eye(*self._eye_inputs(both)).split(B)
+
+        muscle_loss, muscle_info = self.muscle.loss(s_now, g, tau)
+        brain_loss, brain_info = self.brain.loss(s_now, g)
+        teacher_obs = self._teacher_obs(obs_now)
+        teacher_loss, teacher_info = self.teacher.loss(teacher_obs, tau, tau_shifted)
+
+        # Dual critic on segment transitions (s_t, g_t, sum_k gamma^k r_k, s_{t+H}); the Eye is trained by
+        # the generative losses only (stop-gradient into the critics, as in DrQ-style actor-critics).
+        s_c, s_next_c = s_now.detach(), s_next.detach()
+        r_env = segment_return(batch[REWARD].reshape(B, -1)[:, :H], c.gamma,
+                               batch.get(f"{REWARD}_is_pad", None)[:, :H] if f"{REWARD}_is_pad" in batch else None)
+        # An episode that ends inside the segment makes s_{t+H} padding. Recorded demos end on success,
+        # so that end is a termination (no bootstrap).
+        done = batch.get(f"{OBS_STATE}_is_pad", torch.zeros(B, 2, dtype=torch.bool, device=tau.device))[:, 1]
+        with torch.no_grad():
+            r_teacher = self.teacher.reward(teacher_obs, tau)
+            g_next = self.brain.sample(s_next_c)
+            gamma_h = c.gamma**H
+            target_task = td_target(r_env, done, self.critic.q_task_target(s_next_c, g_next), gamma_h)
+        beta, coupling_info = self.coupling_weights(s_c, g, teacher_obs, r_teacher)
+        with torch.no_grad():
+            target_shaped = td_target(r_env + beta * r_teacher, done, self.critic.q_shaped_target(s_next_c, g_next), gamma_h)
+        q_task = self.critic.q_task(s_c, g)
+        q_shaped = self.critic.q_shaped(s_c, g)
+        q_task_loss, q_shaped_loss = td_loss(q_task, target_task), td_loss(q_shaped, target_shaped)
+        critic_loss = c.critic_weight * (q_task_loss + q_shaped_loss)
+
+        loss = muscle_loss + brain_loss + teacher_loss + critic_loss
+        info = {
+            **{f"teacher/{k}": v for k, v in teacher_info.items()},
+            **{f"muscle/{k}": v for k, v in muscle_info.items()},
+            **{f"brain/{k}": v for k, v in brain_info.items()},
+            "critic/q_task_loss": q_task_loss.item(),
+            "critic/q_shaped_loss": q_shaped_loss.item(),
+            "critic/q_task_mean": q_task.mean().item(),
+            "critic/q_shaped_mean": q_shaped.mean().item(),
+            "critic/teacher_reward_mean": r_teacher.mean().item(),
+            **{f"coupling/{k}": v for k, v in coupling_info.items()},
+        }
+        if reduction == "none":  # --sample_weighting: LeRobot expects a per-sample loss
+            return loss.expand(B), info
+        return loss, info
+
+    def coupling_weights(self, s: Tensor, g: Tensor, teacher_obs: Tensor, r_teacher: Tensor) -> tuple[Tensor, dict]:
+        """beta_t per sample, from the configured coupling, at the Learner's (s, g)."""
+        c = self.config
+        inputs = CouplingInputs(teacher_reward=r_teacher, subgoal=g)
+        if c.coupling in ("agreement", "advantage") and self.num_updates.item() >= c.warmup_steps:
+            v_t, _ = self.muscle.pullback(s, g, lambda tau: self.teacher.direction(teacher_obs, tau))
+            inputs.teacher_direction = v_t
+            inputs.grad_q_task = self.critic.task_value_gradient(s, g)
+            inputs.q_task = lambda g_: self.critic.q_task(s, g_).min(0).values
+        beta = coupling_beta(
+            c.coupling, inputs, step=int(self.num_updates.item()), warmup_steps=c.warmup_steps, beta_0=c.beta_0,
+            threshold=c.coupling_threshold, step_size=c.coupling_step_size, temperature=c.coupling_temperature,
+            beta_fixed=c.beta_fixed,
+        )
+        return beta, {"beta_mean": beta.mean().item(), "beta_std": beta.std().item() if beta.numel() > 1 else 0.0}

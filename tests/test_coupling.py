@@ -1,0 +1,41 @@
+import pytest
+import torch
+
+from lerobot_magic.coupling import CouplingInputs, coupling_beta
+
+
+def _beta(kind, step=10, **fields):
+    return coupling_beta(kind, CouplingInputs(**fields), step=step, warmup_steps=5, beta_0=0.3,
+                         threshold=0.5, step_size=0.1, temperature=0.1, beta_fixed=0.7)
+
+
+def test_agreement_is_clipped_cosine_of_critic_gradient_and_teacher_direction():
+    grad_q = torch.tensor([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [2.0, 2.0]])
+    v_t = torch.tensor([[3.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [1.0, 0.0]])
+    beta = _beta("agreement", grad_q_task=grad_q, teacher_direction=v_t)
+    torch.testing.assert_close(beta, torch.tensor([1.0, 0.0, 0.0, 2 ** -0.5]))
+
+
+def test_warmup_returns_beta_0_and_none_is_zero():
+    grad_q = torch.tensor([[1.0, 0.0]])
+    assert _beta("agreement", step=0, grad_q_task=grad_q, teacher_direction=-grad_q).item() == pytest.approx(0.3)
+    assert _beta("none", step=0, grad_q_task=grad_q).item() == 0.0
+
+
+def test_threshold_fixed_and_advantage():
+    r = torch.tensor([0.2, 0.6])
+    torch.testing.assert_close(_beta("threshold", teacher_reward=r), torch.tensor([0.0, 1.0]))
+    torch.testing.assert_close(_beta("fixed", teacher_reward=r), torch.tensor([0.7, 0.7]))
+    # Q(s, g) = g_0: a direction along +g_0 is advantageous, along -g_0 is not
+    q = lambda g: g[:, 0]
+    g = torch.zeros(2, 2)
+    v = torch.tensor([[1.0, 0.0], [-1.0, 0.0]])
+    beta = _beta("advantage", q_task=q, subgoal=g, teacher_direction=v)
+    torch.testing.assert_close(beta, torch.sigmoid(torch.tensor([1.0, -1.0])))
+
+
+def test_missing_inputs_and_unknown_coupling_are_named():
+    with pytest.raises(ValueError, match="needs grad_q_task"):
+        _beta("agreement", teacher_reward=torch.zeros(2))
+    with pytest.raises(ValueError, match="unknown coupling 'magic'"):
+        _beta("magic", teacher_reward=torch.zeros(2))
