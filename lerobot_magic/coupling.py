@@ -55,12 +55,12 @@ def advantage(inputs: CouplingInputs, step_size: float = 0.1, temperature: float
     return torch.sigmoid((q(g + step) - q(g)) / temperature)
 
 
-def fixed(inputs: CouplingInputs, beta_fixed: float = 1.0, batch_size: int | None = None, **_) -> Tensor:
+def fixed(inputs: CouplingInputs, beta_fixed: float = 1.0, **_) -> Tensor:
     like = next(x for x in (inputs.teacher_reward, inputs.grad_q_task, inputs.subgoal) if x is not None)
     return torch.full((like.shape[0],), beta_fixed, dtype=like.dtype, device=like.device)
 
 
-def none(inputs: CouplingInputs, **kw) -> Tensor:
+def none(inputs: CouplingInputs, **_) -> Tensor:
     return fixed(inputs, beta_fixed=0.0)
 
 

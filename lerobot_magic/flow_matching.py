@@ -31,23 +31,33 @@ class PathSample:
     dx_t: Tensor  # target velocity x_1 - x_0
 
 
-def sample_path(x_1: Tensor, t: Tensor | None = None, x_0: Tensor | None = None) -> PathSample:
-    """Draw a point of the straight path for each data sample in `x_1` (batch first)."""
+def sample_path(x_1: Tensor, t: Tensor | None = None, x_0: Tensor | None = None, noise_std: float = 1.0) -> PathSample:
+    """Draw a point of the straight path for each data sample in `x_1` (batch first).
+
+    `noise_std` scales the source N(0, noise_std^2 I); samplers must draw x_0 with the same scale.
+    """
     batch = x_1.shape[0]
     if t is None:
         t = torch.rand(batch, device=x_1.device, dtype=x_1.dtype)
     if t.shape != (batch,):
         raise ValueError(f"t must have shape [batch]=({batch},); got {tuple(t.shape)}")
     if x_0 is None:
-        x_0 = torch.randn_like(x_1)
+        x_0 = noise_std * torch.randn_like(x_1)
     t_ = t.reshape(batch, *([1] * (x_1.ndim - 1)))
     x_t = (1 - t_) * x_0 + t_ * x_1
     return PathSample(x_0=x_0, x_1=x_1, t=t, x_t=x_t, dx_t=x_1 - x_0)
 
 
-def flow_matching_loss(v_pred: Tensor, path: PathSample, weights: Tensor | None = None) -> Tensor:
-    """Per-sample squared error to the target velocity, optionally importance-weighted, then mean."""
+def flow_matching_loss(v_pred: Tensor, path: PathSample, weights: Tensor | None = None,
+                       data_space: bool = False) -> Tensor:
+    """Per-sample squared error to the target velocity, optionally importance-weighted, then mean.
+
+    data_space=True weighs each sample by (1 - t)^2, which turns |v - u|^2 into |x_1_hat - x_1|^2 for a
+    data-predicting model (see MLPVelocity): the same objective, without the 1/(1-t)^2 blow-up near t=1.
+    """
     per_sample = (v_pred - path.dx_t).pow(2).flatten(1).mean(1)
+    if data_space:
+        per_sample = per_sample * (1 - path.t).pow(2)
     if weights is None:
         return per_sample.mean()
     if weights.shape != per_sample.shape:
@@ -75,10 +85,21 @@ class TimeEmbedding(nn.Module):
 
 
 class MLPVelocity(nn.Module):
-    """v(x_t, t | c) for flattened x: an MLP over [x_t, time features, condition]."""
+    """v(x_t, t | c) for flattened x: an MLP over [x_t, time features, condition].
 
-    def __init__(self, x_dim: int, cond_dim: int, hidden_dim: int, num_layers: int = 3, time_dim: int = 32):
+    prediction="velocity": the MLP outputs v directly.
+    prediction="data": the MLP outputs x_1_hat and v = (x_1_hat - x_t) / (1 - t), the velocity of the
+    straight path through x_t that ends at x_1_hat. Same flow, but the network need not carry x_t
+    through to its output, which a plain MLP learns slowly in high dimension (the Muscle's 160-D
+    segments); train it with flow_matching_loss(..., data_space=True).
+    """
+
+    def __init__(self, x_dim: int, cond_dim: int, hidden_dim: int, num_layers: int = 3, time_dim: int = 32,
+                 prediction: str = "velocity"):
         super().__init__()
+        if prediction not in ("velocity", "data"):
+            raise ValueError(f"prediction must be 'velocity' or 'data'; got {prediction!r}")
+        self.prediction = prediction
         self.x_dim = x_dim
         self.time = TimeEmbedding(time_dim)
         layers: list[nn.Module] = []
@@ -92,7 +113,10 @@ class MLPVelocity(nn.Module):
     def forward(self, x_t: Tensor, t: Tensor, cond: Tensor) -> Tensor:
         if x_t.shape[-1] != self.x_dim:
             raise ValueError(f"x_t must have last dim {self.x_dim}; got {tuple(x_t.shape)}")
-        return self.net(torch.cat([x_t, self.time(t), cond], dim=-1))
+        out = self.net(torch.cat([x_t, self.time(t), cond], dim=-1))
+        if self.prediction == "data":
+            return (out - x_t) / (1 - t[:, None]).clamp_min(1e-3)
+        return out
 
 
 def integrate(

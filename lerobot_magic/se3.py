@@ -83,8 +83,8 @@ def matrix_to_quaternion(R: Tensor) -> Tensor:
         ],
         dim=-1,
     )
-    r = sq.clamp_min(0).sqrt()  # 2 * |component|
-    r = r.clamp_min(1e-6)
+    # 2 * |component|; clamping before the sqrt keeps its gradient finite in the branches gather drops
+    r = sq.clamp_min(1e-12).sqrt()
     cand = torch.stack(
         [
             torch.stack([r[..., 0] ** 2, m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1) / (2 * r[..., 0:1]),
@@ -134,7 +134,7 @@ def matrix_to_axis_angle(R: Tensor) -> Tensor:
     """Through the quaternion, which stays accurate at angles near pi."""
     q = matrix_to_quaternion(R)
     v = q[..., 1:]
-    sin_half = v.norm(dim=-1, keepdim=True)
+    sin_half = (v * v).sum(-1, keepdim=True).clamp_min(1e-24).sqrt()  # norm with a finite gradient at 0
     angle = 2 * torch.atan2(sin_half, q[..., :1])
     scale = torch.where(sin_half < 1e-8, 2.0 / q[..., :1].clamp_min(_EPS), angle / sin_half.clamp_min(_EPS))
     return v * scale

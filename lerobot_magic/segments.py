@@ -56,3 +56,21 @@ def segment_poses(tau: Tensor, tcp_pose: Tensor, position_scale: float) -> Tenso
     """tau -> (B, H, 4, 4) absolute base-frame poses, for visualisation and SE(3) perturbations."""
     pos = tcp_pose[:, None, :3] + tau[..., :3] * position_scale
     return se3.make_pose(se3.rotation_6d_to_matrix(tau[..., 3:9]), pos)
+
+
+def interpolation_prior(tcp_pose: Tensor, g: Tensor, horizon: int) -> Tensor:
+    """The straight way from the current TCP pose to subgoal g in H steps, (B, H, 10).
+
+    Translation is interpolated linearly, rotation along the SO(3) geodesic (slerp), both reaching g
+    at the last step; the gripper holds g's command. The Muscle learns only the residual of the
+    expert's segment from this path, which is small and smooth. Differentiable in g.
+    """
+    B = g.shape[0]
+    frac = torch.arange(1, horizon + 1, device=g.device, dtype=g.dtype) / horizon  # (H,)
+    R_now = se3.quaternion_to_matrix(tcp_pose[:, 3:])
+    R_goal = se3.rotation_6d_to_matrix(g[:, 3:9])
+    omega = se3.matrix_to_axis_angle(R_now.transpose(-1, -2) @ R_goal)  # (B, 3), in the TCP frame
+    R_path = R_now[:, None] @ se3.axis_angle_to_matrix(frac[None, :, None] * omega[:, None])
+    pos = frac[None, :, None] * g[:, None, :3]  # relative positions: the TCP is the origin
+    grip = g[:, None, 9:10].expand(B, horizon, 1)
+    return torch.cat([pos, se3.matrix_to_rotation_6d(R_path), grip], dim=-1)

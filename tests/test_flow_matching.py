@@ -58,3 +58,22 @@ def test_bad_arguments_say_what_arrived():
         fm.sample_path(torch.zeros(4, 2), t=torch.zeros(3))
     with pytest.raises(ValueError, match="num_steps"):
         fm.integrate(lambda x, t: x, torch.zeros(1, 1), 0)
+
+
+def test_data_prediction_is_the_same_flow():
+    """A data-predicting model that outputs the true x_1 yields the straight-path velocity, its
+    data-space loss is zero, and Euler integration lands exactly on x_1."""
+    x_1 = torch.randn(4, 3, dtype=torch.float64)
+
+    class Oracle(fm.MLPVelocity):
+        def forward(self, x_t, t, cond):
+            return (x_1 - x_t) / (1 - t[:, None]).clamp_min(1e-3)
+
+    oracle = Oracle(3, 0, 8, prediction="data")
+    path = fm.sample_path(x_1, t=torch.full((4,), 0.3, dtype=torch.float64))
+    torch.testing.assert_close(oracle(path.x_t, path.t, None), path.dx_t)
+    assert fm.flow_matching_loss(oracle(path.x_t, path.t, None), path, data_space=True).item() < 1e-20
+    out = fm.integrate(lambda x, t: oracle(x, t, None), torch.randn(4, 3, dtype=torch.float64), 5)
+    torch.testing.assert_close(out, x_1)
+    with pytest.raises(ValueError, match="prediction must be"):
+        fm.MLPVelocity(3, 0, 8, prediction="epsilon")

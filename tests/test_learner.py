@@ -18,17 +18,35 @@ def test_muscle_vjp_matches_finite_differences():
     g = torch.randn(3, 10, dtype=torch.float64)
     noise = torch.randn(3, 40, dtype=torch.float64)
     v_tau = torch.randn(3, 4, 10, dtype=torch.float64)
-    v_g, tau = muscle.pullback(s, g, lambda tau: v_tau, noise=noise)
+    tcp = torch.cat([torch.rand(3, 3), torch.nn.functional.normalize(torch.randn(3, 4), dim=-1)], -1).double()
+    v_g, tau = muscle.pullback(s, g, tcp, lambda tau: v_tau, noise=noise)
     assert v_g.shape == (3, 10) and tau.shape == (3, 4, 10)
     # J^T v by central differences of <v, tau(g)> along each subgoal coordinate
     eps = 1e-6
     fd = torch.zeros_like(g)
     for i in range(10):
         e = torch.zeros_like(g); e[:, i] = eps
-        f_plus = (muscle.sample(s, g + e, noise) * v_tau).sum((1, 2))
-        f_minus = (muscle.sample(s, g - e, noise) * v_tau).sum((1, 2))
+        f_plus = (muscle.sample(s, g + e, tcp, noise) * v_tau).sum((1, 2))
+        f_minus = (muscle.sample(s, g - e, tcp, noise) * v_tau).sum((1, 2))
         fd[:, i] = (f_plus - f_minus) / (2 * eps)
     torch.testing.assert_close(v_g, fd, atol=1e-6, rtol=1e-5)
+
+
+def test_interpolation_prior_goes_from_the_tcp_to_the_subgoal():
+    from lerobot_magic import se3
+    from lerobot_magic.segments import interpolation_prior
+
+    torch.manual_seed(0)
+    tcp = torch.cat([torch.rand(5, 3), torch.nn.functional.normalize(torch.randn(5, 4), dim=-1)], -1).double()
+    R_goal = se3.axis_angle_to_matrix(torch.randn(5, 3, dtype=torch.float64))
+    g = torch.cat([torch.randn(5, 3, dtype=torch.float64), se3.matrix_to_rotation_6d(R_goal), -torch.ones(5, 1, dtype=torch.float64)], -1)
+    prior = interpolation_prior(tcp, g, horizon=8)
+    torch.testing.assert_close(prior[:, -1], g)  # reaches the subgoal at the last step
+    torch.testing.assert_close(prior[:, 3, :3], g[:, :3] * 4 / 8)  # straight, evenly spaced
+    R_now = se3.quaternion_to_matrix(tcp[:, 3:])
+    angles = se3.rotation_geodesic_distance(R_now[:, None], se3.rotation_6d_to_matrix(prior[..., 3:9]))
+    total = se3.rotation_geodesic_distance(R_now, R_goal)
+    torch.testing.assert_close(angles, total[:, None] * torch.arange(1, 9, dtype=torch.float64) / 8)  # geodesic
 
 
 def test_segment_encoding_round_trips_actions():

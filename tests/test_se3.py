@@ -82,3 +82,11 @@ def test_pos_quat_pose_round_trip():
 def test_shape_errors_name_the_argument():
     with pytest.raises(ValueError, match="d6 must have trailing shape"):
         se3.rotation_6d_to_matrix(torch.zeros(3, 5))
+
+
+def test_gradients_are_finite_at_the_identity_and_half_turns():
+    """The coupling differentiates through these conversions (Muscle prior), often at R = I."""
+    for R in (torch.eye(3, dtype=torch.float64), torch.diag(torch.tensor([1.0, -1.0, -1.0], dtype=torch.float64))):
+        R = R.clone().requires_grad_(True)
+        (se3.matrix_to_axis_angle(R).sum() + se3.matrix_to_quaternion(R).sum()).backward()
+        assert torch.isfinite(R.grad).all()

@@ -76,7 +76,8 @@ def test_teacher_learns_to_rank_experts_above_structured_negatives():
         first = first or info
         opt.zero_grad(); loss.backward(); opt.step()
     assert info["infonce_accuracy"] > 0.7 > first["infonce_accuracy"]
-    assert info["reward_margin"] > 1.0 > first["reward_margin"]
+    assert info["ebm_margin"] > 1.0 > first["ebm_margin"]
+    assert all(info[f"ebm_margin_{k}"] > 0 for k in ("time_shifted", "se3_perturbed", "other_episode", "reversed"))
     r = teacher.reward(obs, tau)
     assert r.abs().max() <= 5.0 and teacher.direction(obs, tau).shape == tau.shape
 

@@ -50,15 +50,18 @@ class ManiSkillLeRobotEnv(gym.Env):
 
     def __init__(self, task: str, obs_mode: str = "state", render_mode: str | None = "rgb_array",
                  max_episode_steps: int | None = None, ignore_terminations: bool = False,
-                 sim_backend: str = "physx_cpu"):
+                 sim_backend: str = "physx_cpu", render_size: int = 256):
         spec = task_spec(task)
         self.task = task
         self.task_description = spec.description
         self.render_mode = render_mode
         self.ignore_terminations = ignore_terminations
         self._max_episode_steps = max_episode_steps or spec.max_episode_steps
+        # lerobot-eval renders videos of its first episodes; ManiSkill's 512x512 render camera costs
+        # most of a CPU step through lavapipe, so render smaller unless asked.
         self._env = make_maniskill_env(task, obs_mode, num_envs=1, sim_backend=sim_backend, render_mode=render_mode,
-                                       max_episode_steps=self._max_episode_steps)
+                                       max_episode_steps=self._max_episode_steps,
+                                       human_render_camera_configs=dict(width=render_size, height=render_size))
         self._adapter = ObservationAdapter(self._env, task, obs_mode)
         self._success_once = False
 
@@ -125,6 +128,7 @@ class ManiSkillEnvConfig(EnvConfig):
     sim_backend: str = "physx_cpu"  # "physx_cpu" or "physx_cuda"
     render_mode: str = "rgb_array"
     image_size: int = 128  # ManiSkill's default sensor resolution (height = width)
+    render_size: int = 256  # side of the video frames lerobot-eval records
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -161,4 +165,5 @@ class ManiSkillEnvConfig(EnvConfig):
             "max_episode_steps": self.episode_length,
             "ignore_terminations": self.ignore_terminations,
             "sim_backend": self.sim_backend,
+            "render_size": self.render_size,
         }

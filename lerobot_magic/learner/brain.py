@@ -17,15 +17,16 @@ from lerobot_magic.segments import SUBGOAL_DIM
 
 
 class Brain(nn.Module):
-    def __init__(self, state_dim: int, hidden_dim: int, num_layers: int = 3, num_flow_steps: int = 10):
+    def __init__(self, state_dim: int, hidden_dim: int, num_layers: int = 3, num_flow_steps: int = 10,
+                 prediction: str = "velocity"):
         super().__init__()
         self.num_flow_steps = num_flow_steps
-        self.velocity = fm.MLPVelocity(SUBGOAL_DIM, state_dim, hidden_dim, num_layers)
+        self.velocity = fm.MLPVelocity(SUBGOAL_DIM, state_dim, hidden_dim, num_layers, prediction=prediction)
 
     def loss(self, s: Tensor, g: Tensor, weights: Tensor | None = None) -> tuple[Tensor, dict]:
         path = fm.sample_path(g)
         v = self.velocity(path.x_t, path.t, s)
-        loss = fm.flow_matching_loss(v, path, weights)
+        loss = fm.flow_matching_loss(v, path, weights, data_space=self.velocity.prediction == "data")
         return loss, {"fm_loss": loss.item()}
 
     def sample(self, s: Tensor, noise: Tensor | None = None) -> Tensor:

@@ -20,6 +20,10 @@ from torch import Tensor
 from lerobot_magic import se3
 
 NUM_STRUCTURED = 4
+NEGATIVE_NAMES = {
+    "structured": ("time_shifted", "se3_perturbed", "other_episode", "reversed"),
+    "naive": tuple(f"shuffle{k}" for k in range(NUM_STRUCTURED)),
+}
 
 
 def _random_unit(shape: tuple[int, ...], generator: torch.Generator | None, like: Tensor) -> Tensor:

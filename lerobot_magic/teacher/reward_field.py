@@ -17,7 +17,7 @@ from lerobot_magic.nn import mlp
 from lerobot_magic.segments import POSE_DIM
 from lerobot_magic.teacher.ebm import EnergyHead, infonce_loss
 from lerobot_magic.teacher.fm_head import FlowHead
-from lerobot_magic.teacher.negatives import naive_negatives, structured_negatives
+from lerobot_magic.teacher.negatives import NEGATIVE_NAMES, naive_negatives, structured_negatives
 
 
 @dataclass
@@ -56,11 +56,11 @@ class Teacher(nn.Module):
         energy_reg = self.weights.energy_reg * (energy_pos.pow(2).mean() + energy_neg.pow(2).mean())
         fm_loss, fm_info = self.fm.loss(s, tau)
         info = {**nce_info, **fm_info, "energy_reg": energy_reg.item()}
-        with torch.no_grad():  # how far the learned reward separates experts from each negative kind
-            r_pos = self.reward_from_features(s, tau)
-            r_neg = torch.stack([self.reward_from_features(s, negatives[:, k]) for k in range(negatives.shape[1])], 1)
-            info["reward_expert"] = r_pos.mean().item()
-            info["reward_margin"] = (r_pos[:, None] - r_neg).mean().item()
+        with torch.no_grad():  # how far R_EBM separates experts from each negative kind (free: energies exist)
+            margin = (energy_neg - energy_pos[:, None]) / self.weights.temperature
+            info["ebm_margin"] = margin.mean().item()
+            for k, name in enumerate(NEGATIVE_NAMES[self.weights.negatives]):
+                info[f"ebm_margin_{name}"] = margin[:, k].mean().item()
         return nce + energy_reg + fm_loss, info
 
     def reward_from_features(self, s: Tensor, tau: Tensor) -> Tensor:

@@ -20,7 +20,8 @@ class MagicConfig(PreTrainedConfig):
     horizon: int = 16  # H: env steps per trajectory segment tau (the Muscle's output length)
     n_action_steps: int = 16  # steps of each segment executed before the Brain picks a new subgoal
     position_scale: float = 0.1  # metres per unit of the segment encoding's relative positions
-    time_shift: int = 8  # offset of the time-shifted negative, in env steps (needs horizon + shift actions)
+    binarize_gripper: bool = True  # send +-1 (open / closed), as the demos do; a half-open command drops the cube
+    time_shift: int = 8  # offset of the time-shifted negative, in env steps (< horizon)
 
     # --- Eye ---
     eye_backbone: str = "state"  # "state" (MLP over proprio + object state), "cnn" or "vc1"
@@ -37,7 +38,9 @@ class MagicConfig(PreTrainedConfig):
     hidden_dim: int = 256  # width of every MLP
     num_layers: int = 3  # hidden layers of the velocity MLPs
     brain_flow_steps: int = 10  # Euler steps when sampling a subgoal
+    brain_prediction: str = "data"  # what the Brain's MLP outputs: "data" (x_1, see DESIGN.md) or "velocity"
     muscle_flow_steps: int = 10  # Euler steps when sampling a segment (also the VJP's unroll length)
+    muscle_noise_std: float = 0.1  # source noise of the Muscle's residual flow (segment units)
 
     # --- dual critic ---
     gamma: float = 0.99  # per env step; a segment bootstraps with gamma ** horizon
@@ -103,7 +106,8 @@ class MagicConfig(PreTrainedConfig):
 
     @property
     def action_delta_indices(self) -> list[int]:
-        return list(range(self.horizon + self.time_shift))  # tau, plus the time-shifted negative
+        # tau, the next segment (the critics' next subgoal) and, within them, the time-shifted negative
+        return list(range(2 * self.horizon))
 
     @property
     def reward_delta_indices(self) -> list[int]:

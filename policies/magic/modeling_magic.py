@@ -57,8 +57,8 @@ class MagicPolicy(PreTrainedPolicy):
                             num_heads=c.vc1_num_heads),
             vc1_weights=c.vc1_weights, vc1_freeze=c.vc1_freeze,
         )
-        self.brain = Brain(c.feature_dim, c.hidden_dim, c.num_layers, c.brain_flow_steps)
-        self.muscle = Muscle(c.feature_dim, c.horizon, c.hidden_dim, c.num_layers, c.muscle_flow_steps)
+        self.brain = Brain(c.feature_dim, c.hidden_dim, c.num_layers, c.brain_flow_steps, c.brain_prediction)
+        self.muscle = Muscle(c.feature_dim, c.horizon, c.hidden_dim, c.num_layers, c.muscle_flow_steps, c.muscle_noise_std)
         self.critic = DualCritic(c.feature_dim, c.hidden_dim)
         self.teacher = Teacher(
             proprio_dim + env_dim, c.horizon, c.hidden_dim, c.teacher_state_dim, c.position_scale,
@@ -90,8 +90,11 @@ class MagicPolicy(PreTrainedPolicy):
         self.eval()
         s = self.eye(*self._eye_inputs(batch))
         g = self.brain.sample(s)
-        tau = self.muscle.sample(s, g)
-        return segment_to_actions(tau, batch[OBS_TCP_POSE], self.config.position_scale)
+        tau = self.muscle.sample(s, g, batch[OBS_TCP_POSE])
+        actions = segment_to_actions(tau, batch[OBS_TCP_POSE], self.config.position_scale)
+        if self.config.binarize_gripper:
+            actions[..., 6] = torch.where(actions[..., 6] >= 0, 1.0, -1.0)
+        return actions
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
@@ -127,9 +130,9 @@ class MagicPolicy(PreTrainedPolicy):
         c = self.config
         H = c.horizon
         actions = batch[ACTION]
-        if actions.ndim != 3 or actions.shape[1] < H + c.time_shift:
-            raise ValueError(f"{ACTION!r} must be (B, >= {H + c.time_shift}, 7) (horizon + time_shift); "
-                             f"got {tuple(actions.shape)}")
+        if actions.ndim != 3 or actions.shape[1] < len(c.action_delta_indices):
+            raise ValueError(f"{ACTION!r} must be (B, {len(c.action_delta_indices)}, 7): this segment, the next one "
+                             f"and the time-shifted negative; got {tuple(actions.shape)}")
         obs_now, obs_next = self._at_time(batch, 0), self._at_time(batch, 1)
         tcp_now = obs_now[OBS_TCP_POSE]
         tau = actions_to_segment(actions[:, :H], tcp_now, c.position_scale)
@@ -140,25 +143,28 @@ class MagicPolicy(PreTrainedPolicy):
         both = {k: torch.cat([obs_now[k], obs_next[k]]) for k in obs_now}
         s_now, s_next = self.eye(*self._eye_inputs(both)).split(B)
 
-        muscle_loss, muscle_info = self.muscle.loss(s_now, g, tau)
+        muscle_loss, muscle_info = self.muscle.loss(s_now, g, tcp_now, tau)
         brain_loss, brain_info = self.brain.loss(s_now, g)
         teacher_obs = self._teacher_obs(obs_now)
         teacher_loss, teacher_info = self.teacher.loss(teacher_obs, tau, tau_shifted)
 
-        # Dual critic on segment transitions (s_t, g_t, sum_k gamma^k r_k, s_{t+H}); the Eye is trained by
-        # the generative losses only (stop-gradient into the critics, as in DrQ-style actor-critics).
+        # Dual critic on segment transitions (s_t, g_t, sum_k gamma^k r_k, s_{t+H}, g_{t+H}); the Eye is
+        # trained by the generative losses only (stop-gradient into the critics, as in DrQ-style
+        # actor-critics). Offline the next subgoal is the demo's own (SARSA): the critics evaluate the
+        # demonstrator on its own data and never query subgoals the data does not support.
         s_c, s_next_c = s_now.detach(), s_next.detach()
+        reward_is_pad = batch.get(f"{REWARD}_is_pad")  # rewards after the episode's end count 0
         r_env = segment_return(batch[REWARD].reshape(B, -1)[:, :H], c.gamma,
-                               batch.get(f"{REWARD}_is_pad", None)[:, :H] if f"{REWARD}_is_pad" in batch else None)
+                               None if reward_is_pad is None else reward_is_pad[:, :H])
         # An episode that ends inside the segment makes s_{t+H} padding. Recorded demos end on success,
         # so that end is a termination (no bootstrap).
         done = batch.get(f"{OBS_STATE}_is_pad", torch.zeros(B, 2, dtype=torch.bool, device=tau.device))[:, 1]
         with torch.no_grad():
             r_teacher = self.teacher.reward(teacher_obs, tau)
-            g_next = self.brain.sample(s_next_c)
+            g_next = subgoal_of(actions_to_segment(actions[:, H : 2 * H], obs_next[OBS_TCP_POSE], c.position_scale))
             gamma_h = c.gamma**H
             target_task = td_target(r_env, done, self.critic.q_task_target(s_next_c, g_next), gamma_h)
-        beta, coupling_info = self.coupling_weights(s_c, g, teacher_obs, r_teacher)
+        beta, coupling_info = self.coupling_weights(s_c, g, tcp_now, teacher_obs, r_teacher)
         with torch.no_grad():
             target_shaped = td_target(r_env + beta * r_teacher, done, self.critic.q_shaped_target(s_next_c, g_next), gamma_h)
         q_task = self.critic.q_task(s_c, g)
@@ -182,12 +188,13 @@ class MagicPolicy(PreTrainedPolicy):
             return loss.expand(B), info
         return loss, info
 
-    def coupling_weights(self, s: Tensor, g: Tensor, teacher_obs: Tensor, r_teacher: Tensor) -> tuple[Tensor, dict]:
+    def coupling_weights(self, s: Tensor, g: Tensor, tcp_pose: Tensor, teacher_obs: Tensor,
+                         r_teacher: Tensor) -> tuple[Tensor, dict]:
         """beta_t per sample, from the configured coupling, at the Learner's (s, g)."""
         c = self.config
         inputs = CouplingInputs(teacher_reward=r_teacher, subgoal=g)
         if c.coupling in ("agreement", "advantage") and self.num_updates.item() >= c.warmup_steps:
-            v_t, _ = self.muscle.pullback(s, g, lambda tau: self.teacher.direction(teacher_obs, tau))
+            v_t, _ = self.muscle.pullback(s, g, tcp_pose, lambda tau: self.teacher.direction(teacher_obs, tau))
             inputs.teacher_direction = v_t
             inputs.grad_q_task = self.critic.task_value_gradient(s, g)
             inputs.q_task = lambda g_: self.critic.q_task(s, g_).min(0).values

@@ -7,16 +7,20 @@ segment (relative positions, absolute rotations) and to turn the generated segme
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import torch
+from torch import Tensor
 
 from lerobot.processor import (
     AddBatchDimensionProcessorStep,
     DeviceProcessorStep,
     NormalizerProcessorStep,
+    ObservationProcessorStep,
     PolicyAction,
     PolicyProcessorPipeline,
+    ProcessorStepRegistry,
     RenameObservationsProcessorStep,
     UnnormalizerProcessorStep,
 )
@@ -25,6 +29,21 @@ from lerobot.processor.factory import make_policy_processor_pipelines
 from lerobot_magic.envs.maniskill import OBS_TCP_POSE
 
 from .configuration_magic import MagicConfig
+
+
+@ProcessorStepRegistry.register(name="magic_batch_tcp_pose")
+@dataclass
+class BatchTcpPoseStep(ObservationProcessorStep):
+    """Give a single (7,) TCP pose a batch axis; LeRobot's batch step only knows state, env and images."""
+
+    def observation(self, observation: dict[str, Tensor]) -> dict[str, Tensor]:
+        pose = observation.get(OBS_TCP_POSE)
+        if isinstance(pose, Tensor) and pose.dim() == 1:
+            observation[OBS_TCP_POSE] = pose.unsqueeze(0)
+        return observation
+
+    def transform_features(self, features):
+        return features
 
 
 def make_magic_pre_post_processors(
@@ -39,6 +58,7 @@ def make_magic_pre_post_processors(
         input_steps=[
             RenameObservationsProcessorStep(rename_map={}),
             AddBatchDimensionProcessorStep(),
+            BatchTcpPoseStep(),
             DeviceProcessorStep(device=config.device),
             NormalizerProcessorStep(
                 features={**normalized_inputs, **config.output_features},

@@ -1,0 +1,77 @@
+"""Evaluate a LeRobot policy in ManiSkill the way ManiSkill's baselines report it.
+
+Same observation path as `lerobot-eval` (our gym env -> LeRobot's `preprocess_observation` -> the
+policy's processors), but in-process, without video rendering, and with ManiSkill's convention:
+episodes run to the horizon (ignore_terminations) and both `success_once` and `success_at_end` are
+reported.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+
+@dataclass
+class EvalResult:
+    task: str
+    n_episodes: int
+    success_once: float  # fraction of episodes that succeeded at some step
+    success_at_end: float  # fraction that were successful at the final step
+    episode_success_once: list[bool] = field(default_factory=list)
+    episode_success_at_end: list[bool] = field(default_factory=list)
+    seeds: list[int] = field(default_factory=list)
+
+    def save(self, path: str | Path) -> None:
+        path = Path(path)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(json.dumps(asdict(self), indent=2))
+        tmp.replace(path)
+
+
+def evaluate_policy(policy, preprocessor, postprocessor, task: str = "PickCube-v1", n_episodes: int = 20,
+                    seed: int = 1_000_000, obs_mode: str = "state", max_episode_steps: int | None = None,
+                    progress: bool = True) -> EvalResult:
+    """Roll out `policy` for `n_episodes` seeds (seed, seed + 1, ...). Seeds default far from the
+    demo seeds (0..) so evaluation states were never demonstrated."""
+    from lerobot.envs.utils import preprocess_observation
+
+    from lerobot_magic.envs.lerobot_env import ManiSkillLeRobotEnv
+
+    env = ManiSkillLeRobotEnv(task, obs_mode=obs_mode, render_mode=None, max_episode_steps=max_episode_steps,
+                              ignore_terminations=True)
+    once, at_end, seeds = [], [], []
+    policy.eval()
+    bar = tqdm(range(n_episodes), desc=f"eval {task}", disable=not progress)
+    try:
+        for i in bar:
+            obs, _ = env.reset(seed=seed + i)
+            policy.reset()
+            info = {"success_once": False, "success_at_end": False}
+            for _ in range(env._max_episode_steps):
+                batch = preprocess_observation(_add_batch_axis(obs))
+                batch["task"] = [env.task_description]
+                with torch.inference_mode():
+                    action = postprocessor(policy.select_action(preprocessor(batch)))
+                obs, _, terminated, truncated, info = env.step(action.cpu().numpy()[0])
+                if terminated or truncated:
+                    break
+            once.append(bool(info["success_once"]))
+            at_end.append(bool(info["success_at_end"]))
+            seeds.append(seed + i)
+            bar.set_postfix(success_once=f"{np.mean(once):.0%}", success_at_end=f"{np.mean(at_end):.0%}")
+    finally:
+        env.close()
+    return EvalResult(task=task, n_episodes=n_episodes, success_once=float(np.mean(once)),
+                      success_at_end=float(np.mean(at_end)), episode_success_once=once,
+                      episode_success_at_end=at_end, seeds=seeds)
+
+
+def _add_batch_axis(obs: dict) -> dict:
+    """One env's observation -> the (1, ...) arrays a vector env would return."""
+    return {k: ({cam: img[None] for cam, img in v.items()} if k == "pixels" else v[None]) for k, v in obs.items()}

@@ -1,0 +1,109 @@
+"""Scripted experts: privileged-state controllers that answer "what would you do from here".
+
+An expert reads the simulator's true state (`env.unwrapped`) rather than observations, so it can be
+queried from any state a learner reaches (interactive imitation) as well as used to record demos.
+Its actions are `pd_ee_pose` targets in the robot base frame, batched over the env's sub-scenes, and
+computed with torch ops on the env's device only, so one code path serves `physx_cpu` (one env) and
+`physx_cuda` (thousands).
+"""
+
+from __future__ import annotations
+
+import abc
+
+import torch
+
+from lerobot_magic import se3
+from lerobot_magic.envs.maniskill import ObservationAdapter, make_maniskill_env, task_spec
+
+
+class Expert(abc.ABC):
+    """Per-state policy with a little per-env memory (e.g. "I commanded the gripper to close k steps ago")."""
+
+    name: str = "expert"
+
+    def __init__(self, task: str):
+        self.task = task
+        self.spec = task_spec(task)
+
+    @abc.abstractmethod
+    def act(self, env) -> torch.Tensor:
+        """(N, 7) pd_ee_pose action for the env's current state, on the env's device (float32)."""
+
+    @abc.abstractmethod
+    def reset(self, mask: torch.Tensor | None = None) -> None:
+        """Forget the memory of the envs in `mask` ((N,) bool; None = all), e.g. after they reset."""
+
+    def base_frame(self, env) -> ObservationAdapter:
+        """The adapter's world -> base mapping, so expert and dataset agree on frames by construction."""
+        return ObservationAdapter(env, self.task, "state")
+
+
+def limit_step(
+    current: torch.Tensor, target: torch.Tensor, max_translation: float, max_rotation: float
+) -> torch.Tensor:
+    """Move from `current` towards `target` (both (N, 4, 4)) by at most the given metres / radians.
+
+    pd_ee_pose jumps straight to its target; on the GPU its IK is a single Jacobian step, so far
+    targets are tracked badly (and on the CPU they swing the arm). Small steps keep both smooth.
+    """
+    delta_t = target[:, :3, 3] - current[:, :3, 3]
+    dist = delta_t.norm(dim=-1, keepdim=True)
+    delta_t = delta_t * (max_translation / dist.clamp_min(1e-9)).clamp(max=1.0)
+    # Rotation about the world (base) axes: R_cmd = exp(clip(log(R_t R_c^T))) R_c.
+    omega = se3.matrix_to_axis_angle(target[:, :3, :3] @ current[:, :3, :3].transpose(-1, -2))
+    angle = omega.norm(dim=-1, keepdim=True)
+    omega = omega * (max_rotation / angle.clamp_min(1e-9)).clamp(max=1.0)
+    R = se3.axis_angle_to_matrix(omega) @ current[:, :3, :3]
+    return se3.make_pose(R, current[:, :3, 3] + delta_t)
+
+
+def pose_matrix_to_action(T: torch.Tensor, gripper: torch.Tensor) -> torch.Tensor:
+    """(N, 4, 4) base-frame TCP target + (N,) gripper -> (N, 7) float32 on the same device."""
+    euler = se3.matrix_to_euler_xyz(T[:, :3, :3])
+    return torch.cat([T[:, :3, 3], euler, gripper[:, None].to(T.dtype)], dim=-1).float()
+
+
+def make_expert(task: str) -> Expert:
+    if task == "PickCube-v1":
+        from lerobot_magic.experts.pickcube import PickCubeExpert
+
+        return PickCubeExpert(task)
+    raise ValueError(f"No scripted expert for {task!r}; available: ['PickCube-v1']")
+
+
+def sim_backend_name(sim_backend: str) -> str:
+    """CLI spelling ("cpu" / "gpu") -> ManiSkill's ("physx_cpu" / "physx_cuda")."""
+    return {"cpu": "physx_cpu", "gpu": "physx_cuda"}.get(sim_backend, sim_backend)
+
+
+def evaluate_expert(
+    task: str = "PickCube-v1",
+    num_episodes: int = 100,
+    seed: int = 0,
+    sim_backend: str = "cpu",
+    num_envs: int = 1,
+    max_episode_steps: int | None = None,
+) -> float:
+    """Fraction of episodes (seeds seed .. seed+num_episodes-1) in which the expert reaches success
+    within the task's step budget. Batches of `num_envs` envs are reset together with a seed list."""
+    sim_backend = sim_backend_name(sim_backend)
+    max_steps = max_episode_steps or task_spec(task).max_episode_steps
+    env = make_maniskill_env(task, "state", num_envs=num_envs, sim_backend=sim_backend, max_episode_steps=max_steps)
+    expert = make_expert(task)
+    successes = 0
+    try:
+        for start in range(0, num_episodes, num_envs):
+            seeds = [seed + start + i for i in range(num_envs)]
+            env.reset(seed=seeds if num_envs > 1 else seeds[0])
+            expert.reset()
+            reached = torch.zeros(num_envs, dtype=torch.bool, device=env.unwrapped.device)
+            for _ in range(max_steps):
+                _, _, _, _, info = env.step(expert.act(env))
+                reached |= info["success"].to(reached.device)
+                if bool(reached.all()):
+                    break
+            successes += int(reached[: num_episodes - start].sum())
+    finally:
+        env.close()
+    return successes / num_episodes

@@ -1,0 +1,159 @@
+"""`magic-demo` (`make demo`): the main job, offline, on embedded defaults.
+
+1. Train MAGIC with the real CLI, `lerobot-train --policy.type=magic`, on the PickCube-v1 demos shipped
+   in datasets/pickcube_state, for a short CPU budget.
+2. Evaluate the checkpoint in ManiSkill PickCube-v1 (CPU sim), ManiSkill's convention
+   (success_once / success_at_end over N unseen seeds).
+3. Write a PNG of the training losses and a results JSON next to the checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import draccus
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+@dataclass
+class DemoConfig:
+    dataset_root: Path = REPO_ROOT / "datasets" / "pickcube_state"  # LeRobotDataset v3 of expert demos
+    dataset_repo_id: str = "local/pickcube_state"
+    output_dir: Path = Path("outputs/demo")  # replaced on every run
+    task: str = "PickCube-v1"
+    steps: int = 1500  # lerobot-train updates (about 10 minutes on 2 CPU cores)
+    batch_size: int = 32
+    num_workers: int = 2  # LeRobot's parquet reads, not the model, bound the step rate on CPU
+    log_freq: int = 25
+    eval_episodes: int = 20
+    eval_seed: int = 1_000_000  # far from the demo seeds 0..49: evaluation states were never demonstrated
+    seed: int = 1000
+    policy_args: list[str] = field(default_factory=list)  # extra --policy.* flags for lerobot-train
+
+
+def _lerobot_train() -> str:
+    local = Path(sys.executable).with_name("lerobot-train")
+    return str(local) if local.exists() else (shutil.which("lerobot-train") or "lerobot-train")
+
+
+def train(cfg: DemoConfig) -> Path:
+    train_dir = cfg.output_dir / "train"
+    cmd = [
+        _lerobot_train(), "--policy.type=magic",
+        f"--dataset.repo_id={cfg.dataset_repo_id}", f"--dataset.root={cfg.dataset_root}",
+        f"--output_dir={train_dir}", f"--steps={cfg.steps}", f"--batch_size={cfg.batch_size}",
+        f"--num_workers={cfg.num_workers}", f"--log_freq={cfg.log_freq}", f"--save_freq={cfg.steps}",
+        f"--seed={cfg.seed}", "--policy.push_to_hub=false", "--policy.device=cpu", "--wandb.enable=false",
+        *cfg.policy_args,
+    ]
+    print("$ " + " ".join(cmd), flush=True)
+    env = dict(os.environ, HF_HUB_OFFLINE="1")
+    log_path = cfg.output_dir / "train.log"
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
+        # tee byte for byte, so LeRobot's tqdm bar still redraws in place on the terminal
+        while chunk := proc.stdout.read1(4096):
+            log.write(chunk)
+            sys.stdout.buffer.write(chunk)
+            sys.stdout.flush()
+        if proc.wait() != 0:
+            raise SystemExit(f"lerobot-train failed (exit {proc.returncode}); see {log_path}")
+    return train_dir / "checkpoints" / "last" / "pretrained_model"
+
+
+_METRIC = re.compile(r"(?<![\w/])([a-z_]+(?:/[a-z_]+)?):(-?[0-9.]+(?:e-?[0-9]+)?)\b")
+
+
+def parse_training_log(log_path: Path) -> list[dict[str, float]]:
+    """LeRobot's per-log-step lines ("step:25 smpl:800 ... loss:1.23 teacher/infonce_loss:1.5 ...")."""
+    rows = []
+    for line in log_path.read_text().splitlines():
+        if " loss:" not in line or "updt_s:" not in line:
+            continue
+        rows.append({k: float(v) for k, v in _METRIC.findall(line.split("ot_train.py", 1)[-1])})
+    return rows
+
+
+def plot_losses(rows: list[dict[str, float]], log_freq: int, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [
+        ("total", ["loss"]),
+        ("Teacher", ["teacher/infonce_loss", "teacher/fm_loss"]),
+        ("Teacher ranking", ["teacher/infonce_accuracy"]),
+        ("Learner flows", ["muscle/fm_loss", "brain/fm_loss"]),
+        ("Dual critic (TD)", ["critic/q_task_loss", "critic/q_shaped_loss"]),
+        ("Coupling", ["coupling/beta_mean"]),
+    ]
+    steps = [log_freq * (i + 1) for i in range(len(rows))]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
+    for ax, (title, keys) in zip(axes.flat, panels):
+        for key in keys:
+            values = [r.get(key, float("nan")) for r in rows]
+            ax.plot(steps, values, label=key)
+        ax.set_title(title)
+        ax.set_xlabel("lerobot-train step")
+        ax.legend(fontsize=8)
+        if title in ("total", "Dual critic (TD)"):
+            ax.set_yscale("log")
+    fig.suptitle("MAGIC offline training on PickCube-v1 demos")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_demo(cfg: DemoConfig) -> dict:
+    from lerobot_magic.envs.maniskill import ensure_vulkan_icd
+
+    ensure_vulkan_icd()
+    if cfg.output_dir.exists():
+        shutil.rmtree(cfg.output_dir)
+    cfg.output_dir.mkdir(parents=True)
+
+    checkpoint = train(cfg)
+    rows = parse_training_log(cfg.output_dir / "train.log")
+    plot_losses(rows, cfg.log_freq, cfg.output_dir / "training_losses.png")
+
+    import lerobot_policy_magic  # noqa: F401  (registers the policy type)
+    from lerobot.policies.factory import make_pre_post_processors
+    from lerobot_policy_magic import MagicPolicy
+
+    from lerobot_magic.evaluation import evaluate_policy
+
+    policy = MagicPolicy.from_pretrained(checkpoint)
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
+    result = evaluate_policy(policy, pre, post, task=cfg.task, n_episodes=cfg.eval_episodes, seed=cfg.eval_seed)
+    result.save(cfg.output_dir / "eval.json")
+    summary = {
+        "checkpoint": str(checkpoint),
+        "train_steps": cfg.steps,
+        "final_metrics": rows[-1] if rows else {},
+        "success_once": result.success_once,
+        "success_at_end": result.success_at_end,
+        "eval_episodes": result.n_episodes,
+        "config": {k: str(v) for k, v in asdict(cfg).items()},
+    }
+    (cfg.output_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"\nPickCube-v1 success rate over {result.n_episodes} unseen seeds: "
+          f"success_once = {result.success_once:.0%}, success_at_end = {result.success_at_end:.0%}")
+    print(f"checkpoint: {checkpoint}\nloss plot:  {cfg.output_dir / 'training_losses.png'}")
+    return summary
+
+
+def main() -> None:
+    run_demo(draccus.parse(DemoConfig))
+
+
+if __name__ == "__main__":
+    main()

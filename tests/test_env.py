@@ -1,0 +1,71 @@
+"""The `maniskill` env type against real ManiSkill CPU sim: the keys a rollout produces are the keys
+the shipped dataset holds, and success follows the documented convention."""
+
+import numpy as np
+import pytest
+import torch
+from lerobot.envs.utils import env_to_policy_features, preprocess_observation
+
+from conftest import STATE_DATASET, TINY_POLICY
+from lerobot_magic.envs.lerobot_env import ManiSkillEnvConfig, ManiSkillLeRobotEnv
+
+
+@pytest.fixture(scope="module")
+def env():
+    env = ManiSkillLeRobotEnv("PickCube-v1", obs_mode="state", render_mode=None)
+    yield env
+    env.close()
+
+
+def test_rollout_keys_and_shapes_match_the_dataset(env):
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    obs, info = env.reset(seed=3)
+    batch = preprocess_observation({k: v[None] for k, v in obs.items()})
+    meta = LeRobotDatasetMetadata("local/pickcube_state", root=STATE_DATASET)
+    dataset_obs = {k: tuple(f["shape"]) for k, f in meta.features.items() if k.startswith("observation.")}
+    assert {k: tuple(v.shape[1:]) for k, v in batch.items()} == dataset_obs
+    # env features as LeRobot derives them for a policy built from the env config
+    features = env_to_policy_features(ManiSkillEnvConfig(task="PickCube-v1"))
+    assert {k: f.shape for k, f in features.items() if k.startswith("observation.")} == dataset_obs
+    # base frame: the TCP starts above the table, in front of the robot base
+    assert 0.0 < obs["tcp_pose"][2] < 0.4 and abs(obs["tcp_pose"][1]) < 0.1
+    assert info["is_success"] is False
+
+
+def test_scripted_expert_through_the_wrapper_terminates_on_success(env):
+    from lerobot_magic.experts.base import make_expert
+
+    expert = make_expert("PickCube-v1")
+    env.reset(seed=5)
+    expert.reset()
+    for step in range(env._max_episode_steps):
+        action = expert.act(env._env).cpu().numpy()[0]
+        _, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    assert terminated and info["is_success"] and info["success_once"] and info["success_at_end"]
+
+
+def test_unknown_task_and_obs_type_are_named():
+    with pytest.raises(ValueError, match="Unknown ManiSkill task 'PickBanana-v1'"):
+        ManiSkillEnvConfig(task="PickBanana-v1")
+    with pytest.raises(ValueError, match="env.obs_type must be"):
+        ManiSkillEnvConfig(task="PickCube-v1", obs_type="depth")
+
+
+def test_evaluate_policy_reports_maniskill_convention(state_dataset_root):
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
+    from lerobot_policy_magic import MagicConfig
+
+    from lerobot_magic.evaluation import evaluate_policy
+
+    meta = LeRobotDatasetMetadata("local/pickcube_state", root=state_dataset_root)
+    cfg = MagicConfig(**TINY_POLICY)
+    policy = make_policy(cfg, ds_meta=meta)
+    pre, post = make_pre_post_processors(cfg, dataset_stats=meta.stats)
+    result = evaluate_policy(policy, pre, post, n_episodes=2, max_episode_steps=10, progress=False)
+    assert result.n_episodes == 2 and result.seeds == [1_000_000, 1_000_001]
+    assert len(result.episode_success_once) == 2
+    assert 0.0 <= result.success_at_end <= result.success_once <= 1.0
