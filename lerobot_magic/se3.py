@@ -201,36 +201,29 @@ def pose_inverse(T: Tensor) -> Tensor:
     return make_pose(R_t, -(R_t @ T[..., :3, 3:]).squeeze(-1))
 
 
-def _left_jacobian_terms(theta2: Tensor, theta: Tensor) -> tuple[Tensor, Tensor]:
+def so3_left_jacobian(omega: Tensor) -> Tensor:
+    """V(omega) = I + B K + C K^2 with K = skew(omega): maps a twist's v to the pose's translation."""
+    theta2 = (omega * omega).sum(-1, keepdim=True)[..., None]
+    theta = theta2.clamp_min(_EPS).sqrt()
     small = theta2 < 1e-8
     B = torch.where(small, 0.5 - theta2 / 24, (1 - torch.cos(theta)) / theta2.clamp_min(_EPS))
     C = torch.where(small, 1.0 / 6 - theta2 / 120, (theta - torch.sin(theta)) / (theta2 * theta).clamp_min(_EPS))
-    return B, C
+    K = skew(omega)
+    eye = torch.eye(3, dtype=omega.dtype, device=omega.device).expand_as(K)
+    return eye + B * K + C * (K @ K)
 
 
 def se3_exp(xi: Tensor) -> Tensor:
-    """Twist (v, omega) -> pose. t = V(omega) v with V the left Jacobian of SO(3)."""
+    """Twist (v, omega) -> pose, with translation V(omega) v."""
     _check_last(xi, (6,), "xi")
     v, omega = xi[..., :3], xi[..., 3:]
-    theta2 = (omega * omega).sum(-1, keepdim=True)[..., None]
-    theta = theta2.clamp_min(_EPS).sqrt()
-    B, C = _left_jacobian_terms(theta2, theta)
-    K = skew(omega)
-    eye = torch.eye(3, dtype=xi.dtype, device=xi.device).expand_as(K)
-    V = eye + B * K + C * (K @ K)
-    return make_pose(axis_angle_to_matrix(omega), (V @ v[..., None]).squeeze(-1))
+    return make_pose(axis_angle_to_matrix(omega), (so3_left_jacobian(omega) @ v[..., None]).squeeze(-1))
 
 
 def se3_log(T: Tensor) -> Tensor:
     _check_last(T, (4, 4), "T")
     omega = matrix_to_axis_angle(T[..., :3, :3])
-    theta2 = (omega * omega).sum(-1, keepdim=True)[..., None]
-    theta = theta2.clamp_min(_EPS).sqrt()
-    B, C = _left_jacobian_terms(theta2, theta)
-    K = skew(omega)
-    eye = torch.eye(3, dtype=T.dtype, device=T.device).expand_as(K)
-    V = eye + B * K + C * (K @ K)
-    v = torch.linalg.solve(V, T[..., :3, 3:]).squeeze(-1)
+    v = torch.linalg.solve(so3_left_jacobian(omega), T[..., :3, 3:]).squeeze(-1)
     return torch.cat([v, omega], dim=-1)
 
 
