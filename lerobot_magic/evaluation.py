@@ -54,7 +54,7 @@ def evaluate_policy(policy, preprocessor, postprocessor, task: str = "PickCube-v
             policy.reset()
             info = {"success_once": False, "success_at_end": False}
             for _ in range(env._max_episode_steps):
-                batch = preprocess_observation(_add_batch_axis(obs))
+                batch = preprocess_observation(add_batch_axis(obs))
                 batch["task"] = [env.task_description]
                 with torch.inference_mode():
                     action = postprocessor(policy.select_action(preprocessor(batch)))
@@ -72,6 +72,6 @@ def evaluate_policy(policy, preprocessor, postprocessor, task: str = "PickCube-v
                       episode_success_at_end=at_end, seeds=seeds)
 
 
-def _add_batch_axis(obs: dict) -> dict:
+def add_batch_axis(obs: dict) -> dict:
     """One env's observation -> the (1, ...) arrays a vector env would return."""
     return {k: ({cam: img[None] for cam, img in v.items()} if k == "pixels" else v[None]) for k, v in obs.items()}

@@ -6,8 +6,9 @@ import pytest
 import torch
 from lerobot.envs.utils import env_to_policy_features, preprocess_observation
 
-from conftest import STATE_DATASET, TINY_POLICY
+from conftest import RGB_DATASET, STATE_DATASET, TINY_POLICY
 from lerobot_magic.envs.lerobot_env import ManiSkillEnvConfig, ManiSkillLeRobotEnv
+from lerobot_magic.evaluation import add_batch_axis
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +22,7 @@ def test_rollout_keys_and_shapes_match_the_dataset(env):
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
     obs, info = env.reset(seed=3)
-    batch = preprocess_observation({k: v[None] for k, v in obs.items()})
+    batch = preprocess_observation(add_batch_axis(obs))
     meta = LeRobotDatasetMetadata("local/pickcube_state", root=STATE_DATASET)
     dataset_obs = {k: tuple(f["shape"]) for k, f in meta.features.items() if k.startswith("observation.")}
     assert {k: tuple(v.shape[1:]) for k, v in batch.items()} == dataset_obs
@@ -31,6 +32,23 @@ def test_rollout_keys_and_shapes_match_the_dataset(env):
     # base frame: the TCP starts above the table, in front of the robot base
     assert 0.0 < obs["tcp_pose"][2] < 0.4 and abs(obs["tcp_pose"][1]) < 0.1
     assert info["is_success"] is False
+
+
+def test_rgb_rollout_keys_match_the_camera_dataset():
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    env = ManiSkillLeRobotEnv("PickCube-v1", obs_mode="rgb", render_mode=None)
+    try:
+        obs, _ = env.reset(seed=0)
+    finally:
+        env.close()
+    batch = preprocess_observation(add_batch_axis(obs))
+    meta = LeRobotDatasetMetadata("local/pickcube_rgb", root=RGB_DATASET)
+    expected = {k: tuple(f["shape"]) for k, f in meta.features.items() if k.startswith("observation.")}
+    expected["observation.images.base_camera"] = (3, 128, 128)  # LeRobot serves images channel-first
+    assert {k: tuple(v.shape[1:]) for k, v in batch.items()} == expected
+    img = batch["observation.images.base_camera"]
+    assert img.dtype == torch.float32 and 0.0 <= img.min() and img.max() <= 1.0 and img.std() > 0.01
 
 
 def test_scripted_expert_through_the_wrapper_terminates_on_success(env):

@@ -105,7 +105,7 @@ def plot_losses(rows: list[dict[str, float]], log_freq: int, path: Path) -> None
         ax.set_title(title)
         ax.set_xlabel("lerobot-train step")
         ax.legend(fontsize=8)
-        if title in ("total", "Dual critic (TD)"):
+        if title in ("total", "Learner flows", "Dual critic (TD)"):
             ax.set_yscale("log")
     fig.suptitle("MAGIC offline training on PickCube-v1 demos")
     fig.tight_layout()
