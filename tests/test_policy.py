@@ -40,6 +40,8 @@ def test_forward_returns_prefixed_losses_and_learns(state_dataset_root):
     assert info["brain/fm_loss"] < first["brain/fm_loss"]
     assert info["teacher/infonce_loss"] < first["teacher/infonce_loss"]
     assert policy.num_updates.item() == 40
+    with pytest.raises(ValueError, match="reduction='mean' only"):
+        policy.forward(batch, reduction="none")
 
 
 def test_two_timescales_partition_the_parameters(state_dataset_root):

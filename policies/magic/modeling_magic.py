@@ -87,7 +87,6 @@ class MagicPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """(B, H, 7) pd_ee_pose targets for the next segment."""
-        self.eval()
         s = self.eye(*self._eye_inputs(batch))
         g = self.brain.sample(s)
         tau = self.muscle.sample(s, g, batch[OBS_TCP_POSE])
@@ -127,6 +126,10 @@ class MagicPolicy(PreTrainedPolicy):
 
     # ------------------------------------------------------------------ offline objective
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        if reduction != "mean":
+            # The InfoNCE and TD terms mix samples (in-batch negatives, shared targets), so a per-sample
+            # loss for --sample_weighting would not mean what LeRobot assumes; say so instead of faking it.
+            raise ValueError(f"MAGIC's forward supports reduction='mean' only (no --sample_weighting); got {reduction!r}")
         c = self.config
         H = c.horizon
         actions = batch[ACTION]
@@ -184,8 +187,6 @@ class MagicPolicy(PreTrainedPolicy):
             "critic/teacher_reward_mean": r_teacher.mean().item(),
             **{f"coupling/{k}": v for k, v in coupling_info.items()},
         }
-        if reduction == "none":  # --sample_weighting: LeRobot expects a per-sample loss
-            return loss.expand(B), info
         return loss, info
 
     def coupling_weights(self, s: Tensor, g: Tensor, tcp_pose: Tensor, teacher_obs: Tensor,
