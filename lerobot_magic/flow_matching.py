@@ -14,7 +14,7 @@ apart.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Callable
 
 import torch
 from torch import Tensor, nn
@@ -63,10 +63,6 @@ def flow_matching_loss(v_pred: Tensor, path: PathSample, weights: Tensor | None 
     if weights.shape != per_sample.shape:
         raise ValueError(f"weights must have shape {tuple(per_sample.shape)}; got {tuple(weights.shape)}")
     return (weights * per_sample).sum() / weights.sum().clamp_min(1e-8)
-
-
-class ConditionalVelocity(Protocol):
-    def __call__(self, x_t: Tensor, t: Tensor, cond: Tensor) -> Tensor: ...
 
 
 class TimeEmbedding(nn.Module):

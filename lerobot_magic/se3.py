@@ -100,20 +100,6 @@ def matrix_to_quaternion(R: Tensor) -> Tensor:
     return torch.where(q[..., :1] < 0, -q, q)
 
 
-def quaternion_multiply(a: Tensor, b: Tensor) -> Tensor:
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        dim=-1,
-    )
-
-
 # --------------------------------------------------------------------------------------------------
 # Axis-angle (rotation vector) = SO(3) exp / log
 # --------------------------------------------------------------------------------------------------
@@ -138,10 +124,6 @@ def matrix_to_axis_angle(R: Tensor) -> Tensor:
     angle = 2 * torch.atan2(sin_half, q[..., :1])
     scale = torch.where(sin_half < 1e-8, 2.0 / q[..., :1].clamp_min(_EPS), angle / sin_half.clamp_min(_EPS))
     return v * scale
-
-
-so3_exp = axis_angle_to_matrix
-so3_log = matrix_to_axis_angle
 
 
 # --------------------------------------------------------------------------------------------------

@@ -52,12 +52,6 @@ def subgoal_of(tau: Tensor) -> Tensor:
     return tau[:, -1]
 
 
-def segment_poses(tau: Tensor, tcp_pose: Tensor, position_scale: float) -> Tensor:
-    """tau -> (B, H, 4, 4) absolute base-frame poses, for visualisation and SE(3) perturbations."""
-    pos = tcp_pose[:, None, :3] + tau[..., :3] * position_scale
-    return se3.make_pose(se3.rotation_6d_to_matrix(tau[..., 3:9]), pos)
-
-
 def interpolation_prior(tcp_pose: Tensor, g: Tensor, horizon: int) -> Tensor:
     """The straight way from the current TCP pose to subgoal g in H steps, (B, H, 10).
 

@@ -157,11 +157,3 @@ class ObservationAdapter:
 
     def feature_shapes(self, obs: dict) -> dict[str, tuple[int, ...]]:
         return {k: tuple(v.shape[1:]) for k, v in self(obs).items()}
-
-
-def pose_to_action(pos_quat: np.ndarray | torch.Tensor, gripper: np.ndarray | torch.Tensor) -> np.ndarray:
-    """Base-frame TCP pose (N, 7) + gripper (N,) -> pd_ee_pose action (N, 7): xyz, Euler XYZ, gripper."""
-    pq = torch.as_tensor(pos_quat, dtype=torch.float64)
-    euler = se3.matrix_to_euler_xyz(se3.quaternion_to_matrix(pq[..., 3:]))
-    grip = torch.as_tensor(gripper, dtype=torch.float64).reshape(*pq.shape[:-1], 1)
-    return torch.cat([pq[..., :3], euler, grip], dim=-1).float().numpy()
