@@ -38,8 +38,10 @@ COLLECTION_INFO = "meta/magic_collection.json"
 NEXT_REWARD, NEXT_DONE, NEXT_SUCCESS = "next.reward", "next.done", "next.success"
 
 
-def dataset_features(obs_mode: str, camera_shapes: dict[str, tuple[int, int, int]] | None = None) -> dict:
-    """LeRobot feature spec for our demos. `camera_shapes`: camera name -> (H, W, 3), rgb mode only."""
+def dataset_features(
+    obs_mode: str, camera_shapes: dict[str, tuple[int, int, int]] | None = None, task: str = "PickCube-v1"
+) -> dict:
+    """LeRobot feature spec for demos of `task`. `camera_shapes`: camera name -> (H, W, 3), rgb mode only."""
     features = {
         OBS_STATE: {
             "dtype": "float32",
@@ -54,11 +56,8 @@ def dataset_features(obs_mode: str, camera_shapes: dict[str, tuple[int, int, int
         EPISODE_SEED: {"dtype": "int64", "shape": (1,), "names": None},
     }
     if obs_mode == "state":
-        features[OBS_ENV_STATE] = {
-            "dtype": "float32",
-            "shape": (10,),
-            "names": ["obj_x", "obj_y", "obj_z", "obj_qw", "obj_qx", "obj_qy", "obj_qz", "goal_x", "goal_y", "goal_z"],
-        }
+        spec = task_spec(task)
+        features[OBS_ENV_STATE] = {"dtype": "float32", "shape": (spec.env_state_dim,), "names": spec.env_state_names}
     elif obs_mode == "rgb":
         if not camera_shapes:
             raise ValueError("rgb mode needs the camera shapes")
@@ -228,7 +227,7 @@ def collect_demos(
             for key, shape in adapter.feature_shapes(obs).items()
             if key.startswith(OBS_IMAGES_PREFIX)
         }
-        features = dataset_features(obs_mode, camera_shapes)
+        features = dataset_features(obs_mode, camera_shapes, task)
         extra_info = {
             "env_id": spec.env_id,
             "control_mode": CONTROL_MODE,

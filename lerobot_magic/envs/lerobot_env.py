@@ -37,12 +37,7 @@ from lerobot_magic.envs.maniskill import (
 )
 
 GYM_NAMESPACE = "magic_maniskill"
-_STATE_DIMS = {"pose": 7, "position": 3, "vector": 3}
 _LEROBOT_TO_GYM = {OBS_STATE: "agent_pos", OBS_TCP_POSE: "tcp_pose", OBS_ENV_STATE: "environment_state"}
-
-
-def env_state_dim(task: str) -> int:
-    return sum(_STATE_DIMS[kind] for _, kind in task_spec(task).env_state)
 
 
 class ManiSkillLeRobotEnv(gym.Env):
@@ -122,7 +117,7 @@ for _task in TASKS:
 class ManiSkillEnvConfig(EnvConfig):
     task: str | None = "PickCube-v1"  # a ManiSkill3 task id supported by lerobot_magic.envs.maniskill.TASKS
     fps: int = 20  # ManiSkill's Panda control frequency
-    obs_type: str = "state"  # "state" (proprio + object state) or "rgb" (proprio + base_camera 128x128)
+    obs_type: str = "state"  # "state" (proprio + object state) or "rgb" (proprio + the task's 128x128 cameras)
     episode_length: int | None = None  # None: the task's default from TASKS
     ignore_terminations: bool = False  # ManiSkill convention: run to the horizon, report success_at_end
     sim_backend: str = "physx_cpu"  # "physx_cpu" or "physx_cuda"
@@ -141,11 +136,12 @@ class ManiSkillEnvConfig(EnvConfig):
         }
         self.features_map = {ACTION: ACTION, **{v: k for k, v in _LEROBOT_TO_GYM.items()}}
         if self.obs_type == "state":
-            self.features["environment_state"] = PolicyFeature(type=FeatureType.ENV, shape=(env_state_dim(spec.env_id),))
+            self.features["environment_state"] = PolicyFeature(type=FeatureType.ENV, shape=(spec.env_state_dim,))
         elif self.obs_type == "rgb":
-            self.features["pixels/base_camera"] = PolicyFeature(
-                type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
-            self.features_map["pixels/base_camera"] = f"{OBS_IMAGES_PREFIX}base_camera"
+            for cam in spec.cameras:
+                self.features[f"pixels/{cam}"] = PolicyFeature(
+                    type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
+                self.features_map[f"pixels/{cam}"] = f"{OBS_IMAGES_PREFIX}{cam}"
         else:
             raise ValueError(f"env.obs_type must be 'state' or 'rgb'; got {self.obs_type!r}")
 

@@ -31,25 +31,92 @@ CONTROL_MODE = "pd_ee_pose"
 GRIPPER_OPEN, GRIPPER_CLOSED = 1.0, -1.0
 
 
+# Width of each kind of `extra` entry in observation.environment_state.
+ENV_STATE_KINDS = {"pose": 7, "position": 3, "vector": 3, "size": 3, "scalar": 1}
+_COMPONENTS = {
+    "pose": ("x", "y", "z", "qw", "qx", "qy", "qz"),
+    "position": ("x", "y", "z"),
+    "vector": ("x", "y", "z"),
+    "size": ("x", "y", "z"),
+    "scalar": ("",),
+}
+
+
 @dataclass(frozen=True)
 class TaskSpec:
     """Per-task facts the rest of the project needs."""
 
     env_id: str
+    difficulty: str  # the paper's Table 1 grouping: "easy", "medium", "hard"
     description: str  # natural-language task string stored in datasets and given to policies
     # `extra` observation entries that form observation.environment_state, with their kind:
-    # "pose" (7: xyz + wxyz, mapped to the base frame), "position" (3, mapped), "vector" (3, rotated).
+    # "pose" (7: xyz + wxyz, mapped to the base frame), "position" (3, mapped), "vector" (3, rotated),
+    # "size" (3, frame-free half sizes) and "scalar" (1, frame-free, e.g. a hole radius).
     env_state: tuple[tuple[str, str], ...]
-    max_episode_steps: int  # used for collection and evaluation (ManiSkill's own default may be shorter)
+    # Step budget for collection and evaluation. ManiSkill's defaults (50 for the easy and medium
+    # tasks) are tuned for its fast RL policies; a waypoint expert moving <= 3 cm per step needs more.
+    max_episode_steps: int
+    robot_uid: str = "panda"  # ManiSkill's default robot for the task (wristcam variants add hand_camera)
+    cameras: tuple[str, ...] = ("base_camera",)  # sensors of the task's rgb observations
+
+    @property
+    def env_state_dim(self) -> int:
+        return sum(ENV_STATE_KINDS[kind] for _, kind in self.env_state)
+
+    @property
+    def env_state_names(self) -> list[str]:
+        """Column names of observation.environment_state, e.g. obj_pose_x ... goal_pos_z."""
+        names = []
+        for key, kind in self.env_state:
+            names += [f"{key}_{c}" if c else key for c in _COMPONENTS[kind]]
+        return names
 
 
+_WRIST = dict(robot_uid="panda_wristcam", cameras=("base_camera", "hand_camera"))
+
+# The nine Franka Panda tasks of the paper's Table 1.
 TASKS: dict[str, TaskSpec] = {
-    "PickCube-v1": TaskSpec(
-        env_id="PickCube-v1",
-        description="Pick up the red cube and move it to the green goal position.",
-        env_state=(("obj_pose", "pose"), ("goal_pos", "position")),
-        max_episode_steps=100,
-    ),
+    spec.env_id: spec
+    for spec in (
+        TaskSpec(
+            "PickCube-v1", "easy", "Pick up the red cube and move it to the green goal position.",
+            (("obj_pose", "pose"), ("goal_pos", "position")), max_episode_steps=100,
+        ),
+        TaskSpec(
+            "PushCube-v1", "easy", "Push the cube to the goal region in front of it.",
+            (("obj_pose", "pose"), ("goal_pos", "position")), max_episode_steps=100,
+        ),
+        TaskSpec(
+            "PullCube-v1", "easy", "Pull the cube back to the goal region behind it.",
+            (("obj_pose", "pose"), ("goal_pos", "position")), max_episode_steps=100,
+        ),
+        TaskSpec(
+            "StackCube-v1", "medium", "Pick up the red cube and stack it on top of the green cube.",
+            (("cubeA_pose", "pose"), ("cubeB_pose", "pose")), max_episode_steps=150, **_WRIST,
+        ),
+        TaskSpec(
+            "LiftPegUpright-v1", "medium", "Lift the peg lying on the table and stand it upright.",
+            (("obj_pose", "pose"),), max_episode_steps=150,
+        ),
+        TaskSpec(
+            "PokeCube-v1", "medium", "Grasp the peg and use it to poke the cube to the goal region.",
+            (("cube_pose", "pose"), ("peg_pose", "pose"), ("goal_pos", "position")), max_episode_steps=150,
+        ),
+        TaskSpec(
+            "PegInsertionSide-v1", "hard", "Pick up the peg and insert it sideways into the hole of the box.",
+            (("peg_pose", "pose"), ("peg_half_size", "size"), ("box_hole_pose", "pose"), ("box_hole_radius", "scalar")),
+            max_episode_steps=200, **_WRIST,
+        ),
+        TaskSpec(
+            "PlugCharger-v1", "hard", "Pick up the charger and plug it into the receptacle.",
+            (("charger_pose", "pose"), ("receptacle_pose", "pose"), ("goal_pose", "pose")),
+            max_episode_steps=300, **_WRIST,
+        ),
+        TaskSpec(
+            "StackPyramid-v1", "hard", "Place the red cube beside the green one and stack the blue cube on both.",
+            (("cubeA_pose", "pose"), ("cubeB_pose", "pose"), ("cubeC_pose", "pose")), max_episode_steps=400, **_WRIST,
+        ),
+    )
 }
 
 
@@ -140,7 +207,13 @@ class ObservationAdapter:
             OBS_TCP_POSE: self.to_base_pose(extra["tcp_pose"]),
         }
         if self.obs_mode == "state":
-            convert = {"pose": self.to_base_pose, "position": self.to_base_position, "vector": self.to_base_vector}
+            convert = {
+                "pose": self.to_base_pose,
+                "position": self.to_base_position,
+                "vector": self.to_base_vector,
+                "size": lambda v: v.double().reshape(len(v), 3),
+                "scalar": lambda v: v.double().reshape(len(v), 1),
+            }
             parts = []
             for key, kind in self.spec.env_state:
                 if key not in extra:

@@ -64,12 +64,27 @@ def pose_matrix_to_action(T: torch.Tensor, gripper: torch.Tensor) -> torch.Tenso
     return torch.cat([T[:, :3, 3], euler, gripper[:, None].to(T.dtype)], dim=-1).float()
 
 
-def make_expert(task: str) -> Expert:
-    if task == "PickCube-v1":
-        from lerobot_magic.experts.pickcube import PickCubeExpert
+# Task -> "module:class" of its scripted expert, imported on demand (one module per task family).
+EXPERTS: dict[str, str] = {
+    "PickCube-v1": "lerobot_magic.experts.pickcube:PickCubeExpert",
+    "PushCube-v1": "lerobot_magic.experts.push:PushCubeExpert",
+    "PullCube-v1": "lerobot_magic.experts.push:PullCubeExpert",
+    "PokeCube-v1": "lerobot_magic.experts.push:PokeCubeExpert",
+    "StackCube-v1": "lerobot_magic.experts.stack:StackCubeExpert",
+    "StackPyramid-v1": "lerobot_magic.experts.stack:StackPyramidExpert",
+    "LiftPegUpright-v1": "lerobot_magic.experts.lift_peg:LiftPegUprightExpert",
+    "PegInsertionSide-v1": "lerobot_magic.experts.insertion:PegInsertionSideExpert",
+    "PlugCharger-v1": "lerobot_magic.experts.insertion:PlugChargerExpert",
+}
 
-        return PickCubeExpert(task)
-    raise ValueError(f"No scripted expert for {task!r}; available: ['PickCube-v1']")
+
+def make_expert(task: str) -> Expert:
+    import importlib
+
+    if task not in EXPERTS:
+        raise ValueError(f"No scripted expert for {task!r}; available: {sorted(EXPERTS)}")
+    module_name, class_name = EXPERTS[task].split(":")
+    return getattr(importlib.import_module(module_name), class_name)(task)
 
 
 def sim_backend_name(sim_backend: str) -> str:
