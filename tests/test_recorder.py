@@ -6,12 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_magic.data.recorder import (
-    DemoRecorder,
-    collect_demos,
-    dataset_features,
-    read_collection_info,
-)
+from lerobot_magic.data.collection import CollectionPlan, collect_demos
+from lerobot_magic.data.recorder import DemoRecorder, dataset_features, read_collection_info
 from lerobot_magic.scripts.collect import main as collect_main
 
 TASK = "PickCube-v1"
@@ -26,7 +22,7 @@ def load(root, repo_id):
 @pytest.fixture(scope="module")
 def state_dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("demos") / "pickcube_state"
-    summary = collect_demos(TASK, 2, "state", root, "local/test_state", seed=0, progress=False)
+    summary = collect_demos(CollectionPlan(TASK, 2, "state", "local/test_state"), root, progress=False)
     return root, summary
 
 
@@ -56,6 +52,10 @@ def test_state_demos_load_with_lerobot(state_dataset):
     assert frame["task"] == "Pick up the red cube and move it to the green goal position."
     info = read_collection_info(root)
     assert info["env_id"] == TASK and info["control_mode"] == "pd_ee_pose" and info["obs_mode"] == "state"
+    assert info["variant"]["name"] == "clean"
+    assert [e["seed"] for e in info["episodes"]] == [0, 1] and all(e["success"] for e in info["episodes"])
+    names = ds.meta.features["observation.environment_state"]["names"]
+    assert names[:3] == ["obj_pose_x", "obj_pose_y", "obj_pose_z"] and names[-1] == "goal_pos_z"
 
 
 def test_episode_flags_seeds_and_frames(state_dataset):
@@ -93,7 +93,7 @@ def test_existing_output_is_a_clear_error(tmp_path):
     root = tmp_path / "taken"
     root.mkdir()
     with pytest.raises(FileExistsError, match="taken"):
-        collect_demos(TASK, 1, "state", root, "local/x", progress=False)
+        collect_demos(CollectionPlan(TASK, 1, "state", "local/x"), root, progress=False)
     with pytest.raises(SystemExit, match="already exists"):
         collect_main(["--num-demos", "1", "--output", str(root), "--repo-id", "local/x", "--no-progress"])
 
@@ -115,7 +115,7 @@ def test_failure_midway_leaves_nothing(tmp_path):
 
 def test_rgb_demo_has_float_images(tmp_path):
     root = tmp_path / "pickcube_rgb"
-    summary = collect_demos(TASK, 1, "rgb", root, "local/test_rgb", seed=0, progress=False)
+    summary = collect_demos(CollectionPlan(TASK, 1, "rgb", "local/test_rgb"), root, progress=False)
     ds = load(root, "local/test_rgb")
     assert len(ds) == summary["frames"] and ds.num_episodes == 1
     assert ds.meta.features["observation.images.base_camera"]["dtype"] == "image"

@@ -34,6 +34,10 @@ class Expert(abc.ABC):
     def reset(self, mask: torch.Tensor | None = None) -> None:
         """Forget the memory of the envs in `mask` ((N,) bool; None = all), e.g. after they reset."""
 
+    def seed(self, seeds: list[int], device=None) -> None:
+        """Seed per-episode randomness after a reset with `seeds` (scripted experts have none; the
+        teacher variants of `variants.py` do)."""
+
     def base_frame(self, env) -> ObservationAdapter:
         """The adapter's world -> base mapping, so expert and dataset agree on frames by construction."""
         return ObservationAdapter(env, self.task, "state")
