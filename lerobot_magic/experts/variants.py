@@ -59,9 +59,9 @@ VARIANTS: dict[str, TeacherVariant] = {
     for v in (
         TeacherVariant("clean"),
         TeacherVariant("noisy_low", position_noise=0.005, rotation_noise=0.05, stale_prob=0.1),
-        TeacherVariant("noisy_high", position_noise=0.015, rotation_noise=0.15, stale_prob=0.3),
-        TeacherVariant("suboptimal", detour_prob=0.06, detour_size=0.06, detour_steps=12,
-                       hesitation_prob=0.06, hesitation_steps=(3, 10)),
+        TeacherVariant("noisy_high", position_noise=0.01, rotation_noise=0.1, stale_prob=0.2),
+        TeacherVariant("suboptimal", detour_prob=0.03, detour_size=0.06, detour_steps=12,
+                       hesitation_prob=0.04, hesitation_steps=(3, 8)),
         TeacherVariant("adversarial", decoy=True, keep_failed=True),
     )
 }
