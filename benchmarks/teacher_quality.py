@@ -1,0 +1,229 @@
+"""Is a Teacher trained on an imperfect teacher's demos measurably worse? (noisy-teacher experiments)
+
+    .venv/bin/python benchmarks/teacher_quality.py --task PickCube-v1 --num-demos 50 --steps 2000
+
+For each teacher variant (experts/variants.py) the script collects `--num-demos` demos with
+`magic-collect`'s machinery (seeds 0.., cached under `--work-dir`), trains the Teacher alone on them with
+the policy's default configuration (same steps, batch and seeds for every variant), and scores it on
+held-out *clean* expert demos (seeds from 100000) against the four structured negatives:
+
+  ranking_accuracy  fraction of held-out expert segments the EBM scores above all four negatives
+  win_<negative>    the same against each negative kind alone
+  reward_gap        mean R_T(expert segment) - mean R_T(negative), clipped reward units
+  fm_loss           the FM head's flow-matching loss on the held-out expert segments (lower: the
+                    Teacher's direction field models the true expert better)
+
+Every figure is the mean over `--train-seeds` training seeds, with the spread. Writes
+`teacher_quality.json` and `teacher_quality.png` to `--output-dir`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+TEST_SEED = 100_000
+
+
+def load_episodes(root: Path, repo_id: str) -> list[dict[str, np.ndarray]]:
+    """Per episode: state (T, 18), tcp_pose (T, 7), env_state (T, D), action (T, 7)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    table = LeRobotDataset(repo_id, root=root).hf_dataset.with_format("numpy")
+    episode = np.asarray(table["episode_index"]).reshape(-1)
+    columns = {
+        "state": np.stack(table["observation.state"]),
+        "tcp_pose": np.stack(table["observation.tcp_pose"]),
+        "env_state": np.stack(table["observation.environment_state"]),
+        "action": np.stack(table["action"]),
+    }
+    return [{k: v[episode == e] for k, v in columns.items()} for e in np.unique(episode)]
+
+
+class SegmentSampler:
+    """(teacher obs, tau, tau_shifted) batches from whole episodes held in memory. Actions past an
+    episode's end repeat its last action, as LeRobot pads delta-indexed frames."""
+
+    def __init__(self, episodes, horizon: int, time_shift: int, position_scale: float, obs_stats=None):
+        from lerobot_policy_magic.modeling_magic import tcp_features
+
+        self.horizon, self.time_shift, self.scale = horizon, time_shift, position_scale
+        span = time_shift + horizon
+        obs, tcp, actions = [], [], []
+        for ep in episodes:
+            T = len(ep["action"])
+            index = np.minimum(np.arange(T)[:, None] + np.arange(span)[None], T - 1)  # (T, span)
+            obs.append(np.concatenate([ep["state"], ep["env_state"]], axis=-1))
+            tcp.append(ep["tcp_pose"])
+            actions.append(ep["action"][index])
+        self.tcp = torch.as_tensor(np.concatenate(tcp), dtype=torch.float32)
+        raw = torch.as_tensor(np.concatenate(obs), dtype=torch.float32)
+        self.stats = obs_stats or (raw.mean(0), raw.std(0).clamp_min(1e-3))  # MEAN_STD as the policy's
+        mean, std = self.stats
+        state_dim = episodes[0]["state"].shape[-1]
+        normalized = (raw - mean) / std
+        # Same layout as MagicPolicy._teacher_obs: state, TCP (xyz + 6-D, un-normalised), env state.
+        self.obs = torch.cat([normalized[:, :state_dim], tcp_features(self.tcp), normalized[:, state_dim:]], dim=-1)
+        self.actions = torch.as_tensor(np.concatenate(actions), dtype=torch.float32)
+
+    def __len__(self) -> int:
+        return len(self.obs)
+
+    def batch(self, index: torch.Tensor):
+        from lerobot_magic.segments import actions_to_segment
+
+        H, k = self.horizon, self.time_shift
+        tcp = self.tcp[index]
+        tau = actions_to_segment(self.actions[index, :H], tcp, self.scale)
+        tau_shifted = actions_to_segment(self.actions[index, k:k + H], tcp, self.scale)
+        return self.obs[index], tau, tau_shifted
+
+
+def make_teacher(obs_dim: int):
+    from lerobot_policy_magic.configuration_magic import MagicConfig
+
+    from lerobot_magic.teacher.reward_field import Teacher, TeacherWeights
+
+    c = MagicConfig()
+    weights = TeacherWeights(c.lambda_ebm, c.lambda_fm, c.reward_clip, c.teacher_negatives)
+    return Teacher(obs_dim, c.horizon, c.hidden_dim, c.teacher_state_dim, c.position_scale, weights, c.num_layers), c
+
+
+def train_teacher(train: SegmentSampler, obs_dim: int, steps: int, batch_size: int, seed: int):
+    torch.manual_seed(seed)
+    teacher, config = make_teacher(obs_dim)
+    optimizer = torch.optim.Adam(teacher.parameters(), lr=config.teacher_lr)
+    generator = torch.Generator().manual_seed(seed)
+    for _ in range(steps):
+        index = torch.randint(len(train), (batch_size,), generator=generator)
+        loss, _ = teacher.loss(*train.batch(index))
+        optimizer.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(teacher.parameters(), config.optimizer_grad_clip_norm)
+        optimizer.step()
+    return teacher.eval()
+
+
+@torch.no_grad()
+def score_teacher(teacher, test: SegmentSampler, seed: int = 0) -> dict[str, float]:
+    from lerobot_magic.teacher.negatives import NEGATIVE_NAMES, structured_negatives
+
+    generator = torch.Generator().manual_seed(seed)
+    obs, tau, tau_shifted = test.batch(torch.arange(len(test)))
+    negatives = structured_negatives(tau, tau_shifted, test.scale, generator)  # (N, 4, H, 10)
+    s = teacher.encoder(obs)
+    energy_pos, energy_neg = teacher.ebm(s, tau), teacher.ebm(s, negatives)
+    wins = energy_neg > energy_pos[:, None]  # lower energy = more expert-like
+    r_pos = teacher.reward_from_features(s, tau)
+    n, k = negatives.shape[:2]
+    r_neg = teacher.reward_from_features(s.repeat_interleave(k, 0), negatives.reshape(n * k, *tau.shape[1:]))
+    torch.manual_seed(seed)
+    fm_loss, _ = teacher.fm.loss(s, tau)
+    out = {
+        "ranking_accuracy": wins.all(dim=1).float().mean().item(),
+        "reward_gap": (r_pos.mean() - r_neg.mean()).item(),
+        "fm_loss": fm_loss.item(),
+    }
+    for j, name in enumerate(NEGATIVE_NAMES["structured"]):
+        out[f"win_{name}"] = wins[:, j].float().mean().item()
+    return out
+
+
+def ensure_dataset(task: str, variant: str, num_demos: int, seed: int, root: Path, progress: bool) -> Path:
+    from lerobot_magic.data.collection import CollectionPlan, collect_demos
+
+    if not root.exists():
+        plan = CollectionPlan(task, num_demos, "state", f"local/{root.name}", seed=seed, variant=variant,
+                              max_attempts=6 * num_demos + 10)
+        collect_demos(plan, root, resume=True, progress=progress)
+    return root
+
+
+def plot(results: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(results["variants"])
+    metrics = [("ranking_accuracy", "ranking accuracy (higher is better)"), ("reward_gap", "R_T gap expert - negative"),
+               ("fm_loss", "FM loss on clean demos (lower is better)")]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.6))
+    for ax, (key, title) in zip(axes, metrics):
+        means = [results["variants"][n][key]["mean"] for n in names]
+        stds = [results["variants"][n][key]["std"] for n in names]
+        ax.bar(names, means, yerr=stds, color=["tab:green"] + ["tab:orange"] * (len(names) - 1), capsize=3)
+        ax.set_title(title, fontsize=10)
+        ax.tick_params(axis="x", rotation=30)
+    fig.suptitle(f"Teacher trained on {results['num_demos']} demos of each variant, {results['task']}, "
+                 f"scored on {results['test_demos']} held-out clean demos", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", default="PickCube-v1")
+    p.add_argument("--variants", nargs="+", default=["clean", "noisy_low", "noisy_high", "suboptimal", "adversarial"])
+    p.add_argument("--num-demos", type=int, default=50)
+    p.add_argument("--test-demos", type=int, default=20)
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--batch-size", type=int, default=128)
+    p.add_argument("--train-seeds", type=int, default=3)
+    p.add_argument("--work-dir", default=str(REPO_ROOT / "outputs" / "teacher_quality"))
+    p.add_argument("--output-dir", default=None, help="default: the work dir")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args()
+
+    from tqdm import tqdm
+
+    import lerobot_policy_magic  # noqa: F401  (registers the policy)
+    from lerobot_policy_magic.configuration_magic import MagicConfig
+
+    torch.set_num_threads(2)
+    work = Path(args.work_dir)
+    out_dir = Path(args.output_dir or work)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    slug = args.task.split("-")[0].lower()
+    config = MagicConfig()
+    test_root = ensure_dataset(args.task, "clean", args.test_demos, TEST_SEED, work / f"{slug}_test_clean",
+                               not args.no_progress)
+    test_episodes = load_episodes(test_root, f"local/{test_root.name}")
+    results = {"task": args.task, "num_demos": args.num_demos, "test_demos": args.test_demos, "steps": args.steps,
+               "batch_size": args.batch_size, "train_seeds": args.train_seeds, "variants": {}}
+    started = time.time()
+    for variant in args.variants:
+        root = ensure_dataset(args.task, variant, args.num_demos, 0, work / f"{slug}_{variant}", not args.no_progress)
+        train = SegmentSampler(load_episodes(root, f"local/{root.name}"), config.horizon, config.time_shift,
+                               config.position_scale)
+        # Held-out data is normalised with the training set's statistics, as a deployed policy would be.
+        test = SegmentSampler(test_episodes, config.horizon, config.time_shift, config.position_scale, train.stats)
+        runs = []
+        for seed in tqdm(range(args.train_seeds), desc=f"teacher on {variant}", disable=args.no_progress):
+            teacher = train_teacher(train, train.obs.shape[-1], args.steps, args.batch_size, seed)
+            runs.append(score_teacher(teacher, test))
+        results["variants"][variant] = {
+            key: {"mean": float(np.mean([r[key] for r in runs])), "std": float(np.std([r[key] for r in runs])),
+                  "runs": [r[key] for r in runs]}
+            for key in runs[0]
+        }
+        results["variants"][variant]["train_frames"] = len(train)
+        summary = {k: round(v["mean"], 3) for k, v in results["variants"][variant].items() if isinstance(v, dict)}
+        print(variant, json.dumps(summary), flush=True)
+    results["seconds"] = time.time() - started
+    results["command"] = " ".join([Path(sys.executable).name, *sys.argv])
+    (out_dir / "teacher_quality.json").write_text(json.dumps(results, indent=2))
+    plot(results, out_dir / "teacher_quality.png")
+    print(f"wrote {out_dir / 'teacher_quality.json'} and teacher_quality.png")
+
+
+if __name__ == "__main__":
+    main()
