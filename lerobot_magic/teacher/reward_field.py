@@ -45,7 +45,10 @@ class Teacher(nn.Module):
 
     def loss(self, obs: Tensor, tau: Tensor, tau_shifted: Tensor) -> tuple[Tensor, dict]:
         """InfoNCE on the EBM head + flow matching on the FM head, both on expert segments."""
-        s = self.encoder(obs)
+        return self.loss_from_features(self.encoder(obs), tau, tau_shifted)
+
+    def loss_from_features(self, s: Tensor, tau: Tensor, tau_shifted: Tensor) -> tuple[Tensor, dict]:
+        """`loss` for an already encoded state s = encoder(obs), so a caller that also needs R_T encodes once."""
         if self.weights.negatives == "structured":
             negatives = structured_negatives(tau, tau_shifted, self.position_scale)
         else:

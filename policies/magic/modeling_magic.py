@@ -149,7 +149,8 @@ class MagicPolicy(PreTrainedPolicy):
         muscle_loss, muscle_info = self.muscle.loss(s_now, g, tcp_now, tau)
         brain_loss, brain_info = self.brain.loss(s_now, g)
         teacher_obs = self._teacher_obs(obs_now)
-        teacher_loss, teacher_info = self.teacher.loss(teacher_obs, tau, tau_shifted)
+        s_teacher = self.teacher.encoder(teacher_obs)
+        teacher_loss, teacher_info = self.teacher.loss_from_features(s_teacher, tau, tau_shifted)
 
         # Dual critic on segment transitions (s_t, g_t, sum_k gamma^k r_k, s_{t+H}, g_{t+H}); the Eye is
         # trained by the generative losses only (stop-gradient into the critics, as in DrQ-style
@@ -163,7 +164,7 @@ class MagicPolicy(PreTrainedPolicy):
         # so that end is a termination (no bootstrap).
         done = batch.get(f"{OBS_STATE}_is_pad", torch.zeros(B, 2, dtype=torch.bool, device=tau.device))[:, 1]
         with torch.no_grad():
-            r_teacher = self.teacher.reward(teacher_obs, tau)
+            r_teacher = self.teacher.reward_from_features(s_teacher, tau)
             g_next = subgoal_of(actions_to_segment(actions[:, H : 2 * H], obs_next[OBS_TCP_POSE], c.position_scale))
             gamma_h = c.gamma**H
             target_task = td_target(r_env, done, self.critic.q_task_target(s_next_c, g_next), gamma_h)
