@@ -188,7 +188,7 @@ def main() -> None:
     import lerobot_policy_magic  # noqa: F401  (registers the policy)
     from lerobot_policy_magic.configuration_magic import MagicConfig
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)  # small MLPs: more threads only contend (measured 10x slower with 2 under load)
     work = Path(args.work_dir)
     out_dir = Path(args.output_dir or work)
     out_dir.mkdir(parents=True, exist_ok=True)
