@@ -136,12 +136,13 @@ def score_teacher(teacher, test: SegmentSampler, seed: int = 0) -> dict[str, flo
     return out
 
 
-def ensure_dataset(task: str, variant: str, num_demos: int, seed: int, root: Path, progress: bool) -> Path:
+def ensure_dataset(task: str, variant: str, num_demos: int, seed: int, root: Path, progress: bool,
+                   hold_steps: int = 5) -> Path:
     from lerobot_magic.data.collection import CollectionPlan, collect_demos
 
     if not root.exists():
         plan = CollectionPlan(task, num_demos, "state", f"local/{root.name}", seed=seed, variant=variant,
-                              max_attempts=6 * num_demos + 10)
+                              hold_steps=hold_steps, max_attempts=6 * num_demos + 10)
         collect_demos(plan, root, resume=True, progress=progress)
     return root
 
@@ -201,7 +202,10 @@ def main() -> None:
                "batch_size": args.batch_size, "train_seeds": args.train_seeds, "variants": {}}
     started = time.time()
     for variant in args.variants:
-        root = ensure_dataset(args.task, variant, args.num_demos, 0, work / f"{slug}_{variant}", not args.no_progress)
+        # Training demos end at the first success for every variant: a noisy arm never comes to rest, so
+        # "success held 5 more steps" would keep only the luckiest noisy demos (16 % of seeds, measured).
+        root = ensure_dataset(args.task, variant, args.num_demos, 0, work / f"{slug}_{variant}", not args.no_progress,
+                              hold_steps=0)
         train = SegmentSampler(load_episodes(root, f"local/{root.name}"), config.horizon, config.time_shift,
                                config.position_scale)
         # Held-out data is normalised with the training set's statistics, as a deployed policy would be.

@@ -14,7 +14,8 @@ did and every task gets every variant without task-specific code:
                the expert would go, carrying whatever it holds; such episodes mostly fail, so the preset
                keeps failed episodes (flagged by next.success in the dataset).
 
-Randomness comes from one torch generator seeded by (variant seed, first episode seed of the batch), so an
+Collect them with `--hold-steps 0`: a noisy arm never comes to rest, and most tasks count success only
+with the robot static. Randomness comes from one torch generator seeded by (variant seed, first episode seed of the batch), so an
 episode is reproduced by its seed, whichever worker recorded it.
 """
 
