@@ -1,0 +1,178 @@
+"""Scripted expert for ManiSkill LiftPegUpright-v1 (Franka Panda, pd_ee_pose).
+
+The peg (a 24 x 5 x 5 cm box) lies on the table along base x. A firm grasp cannot turn it upright:
+success reads the peg's XYZ Euler angles and needs its local y axis (up while it lies) to end up
+near base x, so the fingers must close along base y and a hand holding the standing peg would point
+along base x, horizontally: beyond the Panda's wrist (joint 6) forwards, beyond its reach backwards.
+So, as upstream's motion-planning solution does, the expert grasps the peg lightly near one end,
+top-down; lifted, the peg swings about the closing axis to hang below the fingers, and the hand only
+tilts by the few degrees that friction leaves. The grasped end is the one nearer the robot, which
+keeps the TCP well inside the workspace.
+
+The phase is re-derived from the state at every call, so the expert can take over from any state:
+
+  APPROACH  gripper open, TCP above the grasp point (near the peg's robot-side end), top-down, x along the peg
+  DESCEND   straight down to the grasp point once above it and aligned
+  CLOSE     close the gripper (lightly) for a fixed number of steps while holding the grasp pose
+  LIFT      while grasped and not upright: raise the TCP until the hanging peg clears the table
+  TILT      once high enough, tilt the hand (about the peg's centre) by the peg's remaining tilt
+  STAND     upright in hand: lower the peg until it stands on the table and hold it there (success is
+            "upright with its centre at half its length above the table"; it needs no release)
+
+Peg targets become TCP targets through the current peg-in-hand transform, so a peg that swung or
+slipped in the fingers, or a grasp elsewhere along the peg that the expert took over, is handled
+alike. The only memory is `close_steps`, as in pickcube.py. A failed grasp re-opens and retries.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from lerobot_magic import se3
+from lerobot_magic.envs.maniskill import GRIPPER_OPEN
+from lerobot_magic.experts.base import Expert, limit_step, pose_matrix_to_action
+from lerobot_magic.experts.pickcube import _TOP_DOWN, _yaw_rotation
+from lerobot_magic.experts.stack import _wrap_half_turn
+
+PEG_HALF_LENGTH = 0.12  # m (LiftPegUprightEnv.peg_half_length)
+PEG_HALF_WIDTH = 0.025  # m
+PEG_HALF_DIAGONAL = math.hypot(PEG_HALF_LENGTH, PEG_HALF_WIDTH)  # farthest point of the peg from its centre
+
+
+class LiftPegUprightExpert(Expert):
+    name = "liftpeg_hang_and_stand"
+
+    max_translation_per_step = 0.03  # m; pd_ee_pose tracks this within a control step
+    max_rotation_per_step = 0.25  # rad
+    pregrasp_height = 0.07  # m above the grasp point (the peg's top is 2.5 cm above it)
+    grasp_offset = 0.09  # m from the peg's centre along it; the end is 0.12 away
+    grasp_height = 0.0  # TCP at the peg's mid-height: the fingertips then sit just above the table
+    align_xy_tolerance = 0.008  # m; above the grasp point closely enough to descend
+    align_rotation_tolerance = 0.08  # rad
+    grasp_z_tolerance = 0.008  # m; low enough to close
+    close_duration = 6  # steps the gripper needs to close on the 5 cm peg
+    # Finger target 1.5 cm (the peg is 2.5 cm from each finger): ~10 N per finger holds the peg's
+    # weight but lets it swing about the closing axis (fully closed, it sticks about 45 deg short).
+    grip = 0.0
+    open_width = 0.07  # m finger separation counted as "open" (fully open is 0.08)
+    in_hand_distance = PEG_HALF_LENGTH + 0.02  # m; the TCP is somewhere along the peg when it holds it
+    tilt_clearance = 0.02  # m between the table and the peg's reach below the TCP before tilting
+    lift_clearance = 0.04  # m the same clearance the lift aims for
+    upright_tolerance = 0.03  # rad tilt below which the peg is lowered (success allows ~0.08)
+    near_upright_tolerance = 0.15  # rad; nearly upright: finish tilting at the current height
+    stand_height = PEG_HALF_LENGTH + 0.001  # m peg centre height while standing (bottom just on the table)
+    standing_tolerance = 0.08  # rad tilt of a free peg counted as standing
+
+    def __init__(self, task: str = "LiftPegUpright-v1"):
+        super().__init__(task)
+        self.close_steps: torch.Tensor | None = None  # (N,) int, 0 = not closing
+
+    def reset(self, mask: torch.Tensor | None = None) -> None:
+        if self.close_steps is None:
+            return
+        if mask is None:
+            self.close_steps.zero_()
+        else:
+            self.close_steps[torch.as_tensor(mask, device=self.close_steps.device)] = 0
+
+    @torch.no_grad()
+    def act(self, env) -> torch.Tensor:
+        u = env.unwrapped
+        frames = self.base_frame(env)
+        n, device = u.num_envs, u.device
+        if self.close_steps is None or self.close_steps.shape[0] != n:
+            self.close_steps = torch.zeros(n, dtype=torch.long, device=device)
+
+        tcp = se3.pose_from_pos_quat(frames.to_base_pose(u.agent.tcp_pose.raw_pose))  # (N, 4, 4) float64
+        peg = se3.pose_from_pos_quat(frames.to_base_pose(u.peg.pose.raw_pose))
+        finger_width = u.agent.robot.get_qpos()[:, -2:].sum(-1).to(device)
+        tcp_pos, peg_pos = tcp[:, :3, 3], peg[:, :3, 3]
+        axis = peg[:, :3, 0]  # the peg's long axis
+        # is_grasping reads the contact forces of the last physics step, which survive env.reset():
+        # only trust it when the fingers are actually closed around the peg.
+        grasped = (
+            u.agent.is_grasping(u.peg).to(device)
+            & (finger_width < self.open_width)
+            & ((tcp_pos - peg_pos).norm(dim=-1) < self.in_hand_distance)
+        )
+        up = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64, device=device)
+
+        # Upright goal: the grasped end (the one nearer the TCP) up, the peg hanging below it.
+        up_sign = torch.where((axis * (tcp_pos - peg_pos)).sum(-1) >= 0, 1.0, -1.0).to(torch.float64)
+        goal_axis = up_sign[:, None] * up
+        cross = torch.linalg.cross(axis, goal_axis)
+        tilt = torch.atan2(cross.norm(dim=-1), (axis * goal_axis).sum(-1))
+        # Smallest rotation (about the base axes) that stands the peg up.
+        to_upright = se3.axis_angle_to_matrix(cross / cross.norm(dim=-1, keepdim=True).clamp_min(1e-9) * tilt[:, None])
+        vertical_tilt = torch.atan2(torch.linalg.cross(axis, up.expand_as(axis)).norm(dim=-1), (axis @ up).abs())
+
+        # Grasp: top-down, x along the peg and pointing forwards (yaw in [-90, 90)), near the end
+        # nearer the robot (smaller base x).
+        axis_yaw = torch.atan2(axis[:, 1], axis[:, 0])
+        grasp_yaw = _wrap_half_turn(axis_yaw)
+        grasp_rotation = _yaw_rotation(grasp_yaw) @ _TOP_DOWN.to(device)
+        forwards = grasp_rotation[:, :, 0]
+        grasp_pos = peg_pos - self.grasp_offset * forwards + self.grasp_height * up
+        pregrasp_pos = grasp_pos + self.pregrasp_height * up
+        xy_error = (tcp_pos[:, :2] - grasp_pos[:, :2]).norm(dim=-1)
+        rotation_error = se3.rotation_geodesic_distance(tcp[:, :3, :3], grasp_rotation)
+        aligned = (xy_error < self.align_xy_tolerance) & (rotation_error < self.align_rotation_tolerance)
+        at_grasp = aligned & ((tcp_pos[:, 2] - grasp_pos[:, 2]).abs() < self.grasp_z_tolerance)
+        # A free peg that already stands (e.g. a learner let go of it upright) is left alone.
+        standing = ~grasped & (vertical_tilt < self.standing_tolerance)
+
+        # A grasp that holds counts as fully closed, even when the peg was grasped before we took over.
+        closing = self.close_steps > 0
+        self.close_steps = torch.where(grasped & ~closing, self.close_steps.new_full((n,), self.close_duration), self.close_steps)
+        closing = self.close_steps > 0
+        failed = closing & (self.close_steps >= self.close_duration) & ~grasped
+        self.close_steps = torch.where(failed, torch.zeros_like(self.close_steps), self.close_steps)
+        closing = closing & ~failed
+        start_closing = ~closing & ~grasped & ~standing & at_grasp & (finger_width > self.open_width)
+        self.close_steps = torch.where(start_closing, torch.ones_like(self.close_steps), self.close_steps)
+        closing = closing | start_closing
+        holding = closing & grasped & (self.close_steps >= self.close_duration)
+        squeezing = closing & ~holding
+        self.close_steps = torch.where(squeezing, self.close_steps + 1, self.close_steps)
+
+        # Holding: choose where the peg should be, then move the TCP along with the peg-in-hand transform.
+        reach = (tcp_pos - peg_pos).norm(dim=-1) + PEG_HALF_DIAGONAL  # how far below the TCP the peg can swing
+        near_upright = tilt < self.near_upright_tolerance
+        can_tilt = (tcp_pos[:, 2] - reach > self.tilt_clearance) | near_upright
+        lift = torch.where(near_upright, 0.0, (reach + self.lift_clearance - tcp_pos[:, 2]).clamp_min(0.0))
+        upright = tilt < self.upright_tolerance
+        peg_goal_z = torch.where(upright, torch.full_like(lift, self.stand_height), peg_pos[:, 2] + lift)
+        peg_goal_pos = torch.cat([peg_pos[:, :2], peg_goal_z[:, None]], dim=-1)
+        tilt_by = torch.where(can_tilt[:, None, None], to_upright, torch.eye(3, dtype=torch.float64, device=device))
+        peg_goal = se3.make_pose(tilt_by @ peg[:, :3, :3], peg_goal_pos)
+        carry_target = peg_goal @ se3.pose_inverse(peg) @ tcp
+
+        # Targets per phase, chosen with masks so every env is handled in the same tensor ops.
+        target_pos = pregrasp_pos.clone()
+        target_rot = grasp_rotation.clone()
+        # Too low to slide over to the peg without pushing it: rise vertically first.
+        low_and_off = ~aligned & (tcp_pos[:, 2] < pregrasp_pos[:, 2] - 0.02) & (xy_error > 0.02)
+        rise_pos = torch.cat([tcp_pos[:, :2], pregrasp_pos[:, 2:]], dim=-1)
+        target_pos = torch.where(low_and_off[:, None], rise_pos, target_pos)
+        target_pos = torch.where(aligned[:, None], grasp_pos, target_pos)
+        # Squeezing: hold where we are (re-centred on the peg in xy would drag it).
+        target_pos = torch.where(squeezing[:, None], tcp_pos, target_pos)
+        target_rot = torch.where(squeezing[:, None, None], tcp[:, :3, :3], target_rot)
+        target_pos = torch.where(holding[:, None], carry_target[:, :3, 3], target_pos)
+        target_rot = torch.where(holding[:, None, None], carry_target[:, :3, :3], target_rot)
+        # Not grasping and fingers not open (after a miss), or a free peg standing: open in place.
+        stay = (~closing & ~grasped & (finger_width <= self.open_width)) | standing
+        target_pos = torch.where(stay[:, None], tcp_pos, target_pos)
+        target_rot = torch.where(standing[:, None, None], tcp[:, :3, :3], target_rot)
+
+        command = limit_step(
+            tcp, se3.make_pose(target_rot, target_pos), self.max_translation_per_step, self.max_rotation_per_step
+        )
+        gripper = torch.where(
+            closing | grasped,
+            torch.full((n,), self.grip, dtype=torch.float64, device=device),
+            torch.full((n,), GRIPPER_OPEN, dtype=torch.float64, device=device),
+        )
+        return pose_matrix_to_action(command, gripper)
