@@ -4,7 +4,8 @@
 
 Runs `magic-collect`'s machinery (`collect_demos`) task by task into `--output-root/<task>_<obs>`
 (an existing complete dataset is reused, an interrupted one resumed), and writes
-`collection_rate.json` and `collection_rate.md` (the table in docs/EXPERTS.md) with, per task:
+`collection_rate.json` and `collection_rate.md` (the table in docs/EXPERTS.md) with, per task (a task whose
+dataset and figures exist from an earlier run is reported from that run):
   success_rate      kept / seeds tried: an episode counts only if success then holds 5 more steps,
                     within the task's step budget (stricter than ManiSkill's success_once)
   demos_per_minute  wall-clock rate of this run (excludes demos reused from an earlier run)
@@ -57,8 +58,13 @@ def main() -> None:
         root, repo_id = out / slug, f"local/{slug}"
         plan = CollectionPlan(task, args.num_demos, args.obs, repo_id, sim_backend=args.sim_backend,
                               num_envs=args.num_envs, shard_size=max(10, args.num_envs))
-        summary = {}
+        row_file = out / "rates" / f"{slug}.json"  # this task's figures, kept for runs that reuse the data
         started = time.time()
+        if root.exists() and row_file.exists():
+            rows.append(json.loads(row_file.read_text()))
+            print(json.dumps(rows[-1]), flush=True)
+            continue
+        summary = {}
         if not root.exists():
             summary = collect_demos(plan, root, workers=args.workers, resume=True, progress=not args.no_progress)
         info = read_collection_info(root)
@@ -76,6 +82,8 @@ def main() -> None:
             "seconds": summary.get("seconds", time.time() - started),
             "root": str(root),
         }
+        row_file.parent.mkdir(exist_ok=True)
+        row_file.write_text(json.dumps(row, indent=2))
         rows.append(row)
         print(json.dumps(row), flush=True)
     results = {

@@ -43,6 +43,27 @@ class Expert(abc.ABC):
         return ObservationAdapter(env, self.task, "state")
 
 
+class GraspingExpert(Expert):
+    """An expert whose only memory is, per env, how many steps the gripper has been closing:
+    "closing but not yet in contact" cannot be told from "open" by the state alone."""
+
+    def __init__(self, task: str):
+        super().__init__(task)
+        self.close_steps: torch.Tensor | None = None  # (N,) int, 0 = not closing
+
+    def ensure_memory(self, n: int, device) -> None:
+        if self.close_steps is None or self.close_steps.shape[0] != n:
+            self.close_steps = torch.zeros(n, dtype=torch.long, device=device)
+
+    def reset(self, mask: torch.Tensor | None = None) -> None:
+        if self.close_steps is None:
+            return
+        if mask is None:
+            self.close_steps.zero_()
+        else:
+            self.close_steps[torch.as_tensor(mask, device=self.close_steps.device)] = 0
+
+
 def limit_step(
     current: torch.Tensor, target: torch.Tensor, max_translation: float, max_rotation: float
 ) -> torch.Tensor:

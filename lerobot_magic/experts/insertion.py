@@ -32,7 +32,7 @@ import torch
 
 from lerobot_magic import se3
 from lerobot_magic.envs.maniskill import GRIPPER_CLOSED, GRIPPER_OPEN
-from lerobot_magic.experts.base import Expert, limit_step, pose_matrix_to_action
+from lerobot_magic.experts.base import GraspingExpert, limit_step, pose_matrix_to_action
 
 
 def _top_down_rotation(direction: torch.Tensor) -> torch.Tensor:
@@ -77,7 +77,7 @@ def _transform_points(pose: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
     return points @ pose[:, :3, :3].transpose(-1, -2) + pose[:, None, :3, 3]
 
 
-class _InsertionExpert(Expert):
+class _InsertionExpert(GraspingExpert):
     """The shared routine; a task supplies its geometry through `_scene`."""
 
     object_name: str  # attribute of the unwrapped env holding the object's actor
@@ -107,18 +107,6 @@ class _InsertionExpert(Expert):
     max_overshoot = 0.01  # m
     max_overshoot_rotation = 0.03  # rad
 
-    def __init__(self, task: str):
-        super().__init__(task)
-        self.close_steps: torch.Tensor | None = None  # (N,) int, 0 = not closing
-
-    def reset(self, mask: torch.Tensor | None = None) -> None:
-        if self.close_steps is None:
-            return
-        if mask is None:
-            self.close_steps.zero_()
-        else:
-            self.close_steps[torch.as_tensor(mask, device=self.close_steps.device)] = 0
-
     @abc.abstractmethod
     def _scene(self, u, frames) -> dict[str, torch.Tensor]:
         """Task geometry, base frame, float64:
@@ -133,8 +121,7 @@ class _InsertionExpert(Expert):
         u = env.unwrapped
         frames = self.base_frame(env)
         n, device = u.num_envs, u.device
-        if self.close_steps is None or self.close_steps.shape[0] != n:
-            self.close_steps = torch.zeros(n, dtype=torch.long, device=device)
+        self.ensure_memory(n, device)
 
         tcp = se3.pose_from_pos_quat(frames.to_base_pose(u.agent.tcp_pose.raw_pose))
         s = self._scene(u, frames)

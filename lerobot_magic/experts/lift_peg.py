@@ -32,7 +32,7 @@ import torch
 
 from lerobot_magic import se3
 from lerobot_magic.envs.maniskill import GRIPPER_OPEN
-from lerobot_magic.experts.base import Expert, limit_step, pose_matrix_to_action
+from lerobot_magic.experts.base import GraspingExpert, limit_step, pose_matrix_to_action
 from lerobot_magic.experts.pickcube import _TOP_DOWN, _yaw_rotation
 from lerobot_magic.experts.stack import _wrap_half_turn
 
@@ -41,7 +41,7 @@ PEG_HALF_WIDTH = 0.025  # m
 PEG_HALF_DIAGONAL = math.hypot(PEG_HALF_LENGTH, PEG_HALF_WIDTH)  # farthest point of the peg from its centre
 
 
-class LiftPegUprightExpert(Expert):
+class LiftPegUprightExpert(GraspingExpert):
     name = "liftpeg_hang_and_stand"
 
     max_translation_per_step = 0.03  # m; pd_ee_pose tracks this within a control step
@@ -67,23 +67,13 @@ class LiftPegUprightExpert(Expert):
 
     def __init__(self, task: str = "LiftPegUpright-v1"):
         super().__init__(task)
-        self.close_steps: torch.Tensor | None = None  # (N,) int, 0 = not closing
-
-    def reset(self, mask: torch.Tensor | None = None) -> None:
-        if self.close_steps is None:
-            return
-        if mask is None:
-            self.close_steps.zero_()
-        else:
-            self.close_steps[torch.as_tensor(mask, device=self.close_steps.device)] = 0
 
     @torch.no_grad()
     def act(self, env) -> torch.Tensor:
         u = env.unwrapped
         frames = self.base_frame(env)
         n, device = u.num_envs, u.device
-        if self.close_steps is None or self.close_steps.shape[0] != n:
-            self.close_steps = torch.zeros(n, dtype=torch.long, device=device)
+        self.ensure_memory(n, device)
 
         tcp = se3.pose_from_pos_quat(frames.to_base_pose(u.agent.tcp_pose.raw_pose))  # (N, 4, 4) float64
         peg = se3.pose_from_pos_quat(frames.to_base_pose(u.peg.pose.raw_pose))

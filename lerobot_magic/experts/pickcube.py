@@ -20,7 +20,7 @@ import torch
 
 from lerobot_magic import se3
 from lerobot_magic.envs.maniskill import GRIPPER_CLOSED, GRIPPER_OPEN
-from lerobot_magic.experts.base import Expert, limit_step, pose_matrix_to_action
+from lerobot_magic.experts.base import GraspingExpert, limit_step, pose_matrix_to_action
 
 # TCP orientation of a top-down grasp at yaw 0: tool z points down, fingers close along base y.
 _TOP_DOWN = torch.diag(torch.tensor([1.0, -1.0, -1.0], dtype=torch.float64))
@@ -37,7 +37,7 @@ def _wrap_quarter_turn(angle: torch.Tensor) -> torch.Tensor:
     return torch.remainder(angle + quarter / 2, quarter) - quarter / 2
 
 
-class PickCubeExpert(Expert):
+class PickCubeExpert(GraspingExpert):
     name = "pickcube_topdown"
 
     max_translation_per_step = 0.03  # m; pd_ee_pose tracks this within a control step
@@ -53,23 +53,13 @@ class PickCubeExpert(Expert):
 
     def __init__(self, task: str = "PickCube-v1"):
         super().__init__(task)
-        self.close_steps: torch.Tensor | None = None  # (N,) int, 0 = not closing
-
-    def reset(self, mask: torch.Tensor | None = None) -> None:
-        if self.close_steps is None:
-            return
-        if mask is None:
-            self.close_steps.zero_()
-        else:
-            self.close_steps[torch.as_tensor(mask, device=self.close_steps.device)] = 0
 
     @torch.no_grad()
     def act(self, env) -> torch.Tensor:
         u = env.unwrapped
         frames = self.base_frame(env)
         n, device = u.num_envs, u.device
-        if self.close_steps is None or self.close_steps.shape[0] != n:
-            self.close_steps = torch.zeros(n, dtype=torch.long, device=device)
+        self.ensure_memory(n, device)
 
         tcp = se3.pose_from_pos_quat(frames.to_base_pose(u.agent.tcp_pose.raw_pose))  # (N, 4, 4) float64
         cube = se3.pose_from_pos_quat(frames.to_base_pose(u.cube.pose.raw_pose))

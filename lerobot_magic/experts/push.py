@@ -30,7 +30,7 @@ import torch
 
 from lerobot_magic import se3
 from lerobot_magic.envs.maniskill import GRIPPER_CLOSED, GRIPPER_OPEN
-from lerobot_magic.experts.base import Expert, limit_step, pose_matrix_to_action
+from lerobot_magic.experts.base import Expert, GraspingExpert, limit_step, pose_matrix_to_action
 from lerobot_magic.experts.pickcube import _TOP_DOWN, _yaw_rotation
 
 _CUBE_HALF = 0.02  # m, all three tasks
@@ -202,7 +202,7 @@ class PullCubeExpert(_FingerPushExpert):
         super().__init__(task)
 
 
-class PokeCubeExpert(Expert):
+class PokeCubeExpert(GraspingExpert):
     name = "pokecube_peg"
 
     max_translation_per_step = 0.03  # m
@@ -233,23 +233,13 @@ class PokeCubeExpert(Expert):
 
     def __init__(self, task: str = "PokeCube-v1"):
         super().__init__(task)
-        self.close_steps: torch.Tensor | None = None  # (N,) int, 0 = not closing
-
-    def reset(self, mask: torch.Tensor | None = None) -> None:
-        if self.close_steps is None:
-            return
-        if mask is None:
-            self.close_steps.zero_()
-        else:
-            self.close_steps[torch.as_tensor(mask, device=self.close_steps.device)] = 0
 
     @torch.no_grad()
     def act(self, env) -> torch.Tensor:
         u = env.unwrapped
         frames = self.base_frame(env)
         n, device = u.num_envs, u.device
-        if self.close_steps is None or self.close_steps.shape[0] != n:
-            self.close_steps = torch.zeros(n, dtype=torch.long, device=device)
+        self.ensure_memory(n, device)
 
         tcp = se3.pose_from_pos_quat(frames.to_base_pose(u.agent.tcp_pose.raw_pose))  # (N, 4, 4) float64
         peg = se3.pose_from_pos_quat(frames.to_base_pose(u.peg.pose.raw_pose))

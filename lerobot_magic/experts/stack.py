@@ -27,7 +27,7 @@ import torch
 
 from lerobot_magic import se3
 from lerobot_magic.envs.maniskill import GRIPPER_CLOSED, GRIPPER_OPEN
-from lerobot_magic.experts.base import Expert, limit_step, pose_matrix_to_action
+from lerobot_magic.experts.base import GraspingExpert, limit_step, pose_matrix_to_action
 from lerobot_magic.experts.pickcube import _TOP_DOWN, _wrap_quarter_turn, _yaw_rotation
 
 CUBE_SIZE = 0.04  # m, edge of every cube in both tasks
@@ -42,7 +42,7 @@ def _yaw(T: torch.Tensor) -> torch.Tensor:
     return torch.atan2(T[:, 1, 0], T[:, 0, 0])
 
 
-class _PickAndPlaceExpert(Expert):
+class _PickAndPlaceExpert(GraspingExpert):
     """The pick-and-place routine shared by the stacking experts; subclasses say which cube goes where."""
 
     max_translation_per_step = 0.03  # m; pd_ee_pose tracks this within a control step
@@ -66,18 +66,6 @@ class _PickAndPlaceExpert(Expert):
     release_z_tolerance = 0.004  # m
     wrist_yaw_limit = 1.7  # rad of top-down TCP yaw; the last joint stops near +2.0 in this workspace
     retreat_height = 0.08  # m above the placed cube where the TCP waits
-
-    def __init__(self, task: str):
-        super().__init__(task)
-        self.close_steps: torch.Tensor | None = None  # (N,) int, 0 = not closing
-
-    def reset(self, mask: torch.Tensor | None = None) -> None:
-        if self.close_steps is None:
-            return
-        if mask is None:
-            self.close_steps.zero_()
-        else:
-            self.close_steps[torch.as_tensor(mask, device=self.close_steps.device)] = 0
 
     def _grasped(self, u, actor, tcp_pos: torch.Tensor, cube_pos: torch.Tensor, finger_width: torch.Tensor):
         # is_grasping reads the contact forces of the last physics step, which survive env.reset():
@@ -104,8 +92,7 @@ class _PickAndPlaceExpert(Expert):
         `placed` (N,) marks envs whose placement already holds: they only retreat. `obstacles`
         (N, K, 3) are the centres of the other cubes, which the fingers must not land on."""
         n, device = tcp.shape[0], tcp.device
-        if self.close_steps is None or self.close_steps.shape[0] != n:
-            self.close_steps = torch.zeros(n, dtype=torch.long, device=device)
+        self.ensure_memory(n, device)
         tcp_pos, cube_pos = tcp[:, :3, 3], cube[:, :3, 3]
         tcp_yaw = _yaw(tcp)
         # Of the four equivalent grasp yaws (cube yaw + k * 90 deg) take the one nearest the current yaw,
