@@ -45,7 +45,10 @@ class Expert(abc.ABC):
 
 class GraspingExpert(Expert):
     """An expert whose only memory is, per env, how many steps the gripper has been closing:
-    "closing but not yet in contact" cannot be told from "open" by the state alone."""
+    "closing but not yet in contact" cannot be told from "open" by the state alone.
+    Subclasses set `close_duration` (steps a grasp takes to close)."""
+
+    close_duration: int = 6
 
     def __init__(self, task: str):
         super().__init__(task)
@@ -54,6 +57,30 @@ class GraspingExpert(Expert):
     def ensure_memory(self, n: int, device) -> None:
         if self.close_steps is None or self.close_steps.shape[0] != n:
             self.close_steps = torch.zeros(n, dtype=torch.long, device=device)
+
+    def advance_grasp(self, grasped: torch.Tensor, may_close: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """One step of the closing counter; (N,) bool masks in, (closing, holding, squeezing) out.
+
+        closing: the gripper should be closed; holding: closed for `close_duration` steps and the object
+        held, so the task can go on; squeezing: closing but not there yet (hold the pose). A grasp that
+        holds counts as fully closed, even when the object was grasped before the expert took over;
+        a grasp that is still not held after `close_duration` steps failed and re-opens.
+        `may_close`: where a new grasp may start (at the grasp pose, fingers open).
+        """
+        n = grasped.shape[0]
+        closing = self.close_steps > 0
+        self.close_steps = torch.where(grasped & ~closing, self.close_steps.new_full((n,), self.close_duration), self.close_steps)
+        closing = self.close_steps > 0
+        failed = closing & (self.close_steps >= self.close_duration) & ~grasped
+        self.close_steps = torch.where(failed, torch.zeros_like(self.close_steps), self.close_steps)
+        closing = closing & ~failed
+        start_closing = ~closing & ~grasped & may_close
+        self.close_steps = torch.where(start_closing, torch.ones_like(self.close_steps), self.close_steps)
+        closing = closing | start_closing
+        holding = closing & grasped & (self.close_steps >= self.close_duration)
+        squeezing = closing & ~holding
+        self.close_steps = torch.where(squeezing, self.close_steps + 1, self.close_steps)
+        return closing, holding, squeezing
 
     def reset(self, mask: torch.Tensor | None = None) -> None:
         if self.close_steps is None:

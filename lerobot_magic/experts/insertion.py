@@ -147,19 +147,7 @@ class _InsertionExpert(GraspingExpert):
         aligned = (xy_error < self.align_xy_tolerance) & (rotation_error < self.align_rotation_tolerance)
         at_grasp = aligned & ((tcp_pos[:, 2] - grasp_pos[:, 2]).abs() < self.grasp_z_tolerance)
 
-        closing = self.close_steps > 0
-        full = self.close_steps.new_full((n,), self.close_duration)
-        self.close_steps = torch.where(grasped & ~closing, full, self.close_steps)
-        closing = self.close_steps > 0
-        failed = closing & (self.close_steps >= self.close_duration) & ~grasped
-        self.close_steps = torch.where(failed, torch.zeros_like(self.close_steps), self.close_steps)
-        closing = closing & ~failed
-        start_closing = ~closing & ~grasped & at_grasp & (finger_width > self.open_width)
-        self.close_steps = torch.where(start_closing, torch.ones_like(self.close_steps), self.close_steps)
-        closing = closing | start_closing
-        holding = closing & grasped & (self.close_steps >= self.close_duration)
-        squeezing = closing & ~holding
-        self.close_steps = torch.where(squeezing, self.close_steps + 1, self.close_steps)
+        closing, holding, squeezing = self.advance_grasp(grasped, at_grasp & (finger_width > self.open_width))
 
         # Travel above the task's obstacles (the receptacle) until over the grasp point.
         far_off = xy_error > 0.02

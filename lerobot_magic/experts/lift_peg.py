@@ -113,19 +113,7 @@ class LiftPegUprightExpert(GraspingExpert):
         # A free peg that already stands (e.g. a learner let go of it upright) is left alone.
         standing = ~grasped & (vertical_tilt < self.standing_tolerance)
 
-        # A grasp that holds counts as fully closed, even when the peg was grasped before we took over.
-        closing = self.close_steps > 0
-        self.close_steps = torch.where(grasped & ~closing, self.close_steps.new_full((n,), self.close_duration), self.close_steps)
-        closing = self.close_steps > 0
-        failed = closing & (self.close_steps >= self.close_duration) & ~grasped
-        self.close_steps = torch.where(failed, torch.zeros_like(self.close_steps), self.close_steps)
-        closing = closing & ~failed
-        start_closing = ~closing & ~grasped & ~standing & at_grasp & (finger_width > self.open_width)
-        self.close_steps = torch.where(start_closing, torch.ones_like(self.close_steps), self.close_steps)
-        closing = closing | start_closing
-        holding = closing & grasped & (self.close_steps >= self.close_duration)
-        squeezing = closing & ~holding
-        self.close_steps = torch.where(squeezing, self.close_steps + 1, self.close_steps)
+        closing, holding, squeezing = self.advance_grasp(grasped, ~standing & at_grasp & (finger_width > self.open_width))
 
         # Holding: choose where the peg should be, then move the TCP along with the peg-in-hand transform.
         reach = (tcp_pos - peg_pos).norm(dim=-1) + PEG_HALF_DIAGONAL  # how far below the TCP the peg can swing

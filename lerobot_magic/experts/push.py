@@ -271,20 +271,7 @@ class PokeCubeExpert(GraspingExpert):
         aligned = (xy_error < self.align_xy_tolerance) & (yaw_error.abs() < self.align_yaw_tolerance)
         at_grasp = aligned & ((tcp_pos[:, 2] - grasp_pos[:, 2]).abs() < self.grasp_z_tolerance)
 
-        # Closing bookkeeping, as in pickcube.py: a held grasp counts as fully closed.
-        closing = self.close_steps > 0
-        held = self.close_steps.new_full((n,), self.close_duration)
-        self.close_steps = torch.where(grasped & ~closing, held, self.close_steps)
-        closing = self.close_steps > 0
-        failed = closing & (self.close_steps >= self.close_duration) & ~grasped
-        self.close_steps = torch.where(failed, torch.zeros_like(self.close_steps), self.close_steps)
-        closing = closing & ~failed
-        start_closing = ~closing & ~grasped & at_grasp & (finger_width > self.open_width)
-        self.close_steps = torch.where(start_closing, torch.ones_like(self.close_steps), self.close_steps)
-        closing = closing | start_closing
-        poking = closing & grasped & (self.close_steps >= self.close_duration)
-        squeezing = closing & ~poking
-        self.close_steps = torch.where(squeezing, self.close_steps + 1, self.close_steps)
+        closing, poking, squeezing = self.advance_grasp(grasped, at_grasp & (finger_width > self.open_width))
 
         # Reach the grasp.
         target = se3.make_pose(grasp_rotation, pregrasp_pos)

@@ -114,19 +114,7 @@ class _PickAndPlaceExpert(GraspingExpert):
         aligned = (xy_error < self.align_xy_tolerance) & (yaw_error.abs() < self.align_yaw_tolerance)
         at_grasp = aligned & ((tcp_pos[:, 2] - grasp_pos[:, 2]).abs() < self.grasp_z_tolerance)
 
-        # A grasp that holds counts as fully closed, even when the cube was grasped before we took over.
-        closing = self.close_steps > 0
-        self.close_steps = torch.where(grasped & ~closing, self.close_steps.new_full((n,), self.close_duration), self.close_steps)
-        closing = self.close_steps > 0
-        failed = closing & (self.close_steps >= self.close_duration) & ~grasped
-        self.close_steps = torch.where(failed, torch.zeros_like(self.close_steps), self.close_steps)
-        closing = closing & ~failed
-        start_closing = ~closing & ~grasped & ~placed & at_grasp & (finger_width > self.open_width)
-        self.close_steps = torch.where(start_closing, torch.ones_like(self.close_steps), self.close_steps)
-        closing = closing | start_closing
-        carry = closing & grasped & (self.close_steps >= self.close_duration)
-        squeezing = closing & ~carry
-        self.close_steps = torch.where(squeezing, self.close_steps + 1, self.close_steps)
+        closing, carry, squeezing = self.advance_grasp(grasped, ~placed & at_grasp & (finger_width > self.open_width))
 
         # Where the held cube should go next: up to the carrying height, over the target, then down.
         release_pos = target + self.release_clearance * up
