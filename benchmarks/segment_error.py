@@ -54,7 +54,7 @@ def main() -> None:
     tcp = obs[OBS_TCP_POSE]
     torch.manual_seed(args.seed)
     with torch.no_grad():
-        s = policy.eye(*policy._eye_inputs(obs))
+        s = policy.eye(*policy.eye_inputs(obs))
         tau_demo = actions_to_segment(demo_actions, tcp, scale)
         g_demo = subgoal_of(tau_demo)
         g = policy.brain.sample(s)

@@ -69,7 +69,7 @@ class SegmentSampler:
         mean, std = self.stats
         state_dim = episodes[0]["state"].shape[-1]
         normalized = (raw - mean) / std
-        # Same layout as MagicPolicy._teacher_obs: state, TCP (xyz + 6-D, un-normalised), env state.
+        # Same layout as MagicPolicy.teacher_obs_of: state, TCP (xyz + 6-D, un-normalised), env state.
         self.obs = torch.cat([normalized[:, :state_dim], tcp_features(self.tcp), normalized[:, state_dim:]], dim=-1)
         self.actions = torch.as_tensor(np.concatenate(actions), dtype=torch.float32)
 

@@ -55,3 +55,27 @@ def test_lerobot_eval_runs_two_episodes_in_maniskill(trained_checkpoint, tmp_pat
     info = json.loads((tmp_path / "eval_info.json").read_text())
     overall = info["overall"]
     assert overall["n_episodes"] == 2 and 0.0 <= overall["pc_success"] <= 100.0
+
+
+def test_magic_finetune_continues_a_lerobot_train_checkpoint(trained_checkpoint, tmp_path):
+    """--policy.path takes lerobot-train's checkpoint; the game's own checkpoint is again a LeRobot policy."""
+    from game_helpers import TINY_GAME
+
+    out = tmp_path / "game"
+    flags = {**TINY_GAME, "env_steps": 64, "learning_starts": 16}
+    cmd = [str(BIN / "magic-finetune"), f"--policy.path={trained_checkpoint}", f"--output_dir={out}",
+           "--env.max_episode_steps=32", *[f"--{k}={v}" for k, v in flags.items()]]
+    proc = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["env_steps"] == 64 and summary["preset"] == "A0"
+    import lerobot_policy_magic  # noqa: F401
+    from lerobot_policy_magic import MagicPolicy
+
+    tuned = MagicPolicy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
+    start = MagicPolicy.from_pretrained(trained_checkpoint)
+    assert tuned.config.hidden_dim == start.config.hidden_dim == 32  # the checkpoint's architecture
+    assert tuned.config.warmup_steps == 4  # the game's warm-up, not the offline one
+    assert not torch.equal(tuned.brain.velocity.net[0].weight, start.brain.velocity.net[0].weight)
+    again = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=120)
+    assert again.returncode != 0 and "not empty" in again.stderr  # never overwrites a run silently

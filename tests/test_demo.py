@@ -13,3 +13,20 @@ def test_training_log_is_parsed_and_plotted(tmp_path):
     assert rows[0]["teacher/infonce_loss"] == 1.635 and rows[0]["lr"] == 3.0e-4 and rows[0]["coupling/beta_mean"] == 0.5
     plot_losses(rows, 25, tmp_path / "losses.png")
     assert (tmp_path / "losses.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_main_job_runs_offline_then_the_game(tmp_path):
+    """make demo's pipeline at toy size: lerobot-train, then an A0 game with evaluation before and after."""
+    import json
+
+    from conftest import STATE_DATASET, TINY_POLICY_CLI
+    from lerobot_magic.scripts.demo import DemoConfig, run_demo
+
+    out = tmp_path / "demo"
+    summary = run_demo(DemoConfig(dataset_root=STATE_DATASET, output_dir=out, steps=4, batch_size=4, num_workers=0,
+                                  log_freq=2, eval_episodes=1, game_steps=48, policy_args=TINY_POLICY_CLI))
+    assert summary["game"]["env_steps"] == 48 and summary["game"]["preset"] == "A0"
+    assert set(summary["success_before"]) == {"success_once", "success_at_end"}
+    for name in ("training_losses.png", "game/game_curves.png", "game/game.rrd", "summary.json"):
+        assert (out / name).stat().st_size > 0, name
+    assert json.loads((out / "summary.json").read_text())["success_after"] == summary["success_after"]

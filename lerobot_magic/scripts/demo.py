@@ -1,10 +1,11 @@
 """`magic-demo` (`make demo`): the main job, offline, on embedded defaults.
 
-1. Train MAGIC with the real CLI, `lerobot-train --policy.type=magic`, on the PickCube-v1 demos shipped
-   in datasets/pickcube_state, for a short CPU budget.
-2. Evaluate the checkpoint in ManiSkill PickCube-v1 (CPU sim), ManiSkill's convention
-   (success_once / success_at_end over N unseen seeds).
-3. Write a PNG of the training losses and a results JSON next to the checkpoint.
+1. Offline pretraining with the real CLI, `lerobot-train --policy.type=magic`, on the PickCube-v1 demos
+   shipped in datasets/pickcube_state, for a short CPU budget.
+2. A short online game from that checkpoint (`magic-finetune`, preset A0: learned Teacher, gradient-
+   agreement coupling, sparse reward), which evaluates the policy before and after on the same unseen
+   seeds in ManiSkill PickCube-v1 (CPU sim), ManiSkill's convention (success_once / success_at_end).
+3. Plots (offline losses, game curves), the rerun recording of beta_t (game/game.rrd) and a summary JSON.
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ class DemoConfig:
     eval_seed: int = 1_000_000  # far from the demo seeds 0..49: evaluation states were never demonstrated
     seed: int = 1000
     policy_args: list[str] = field(default_factory=list)  # extra --policy.* flags for lerobot-train
+    game_preset: str = "A0"
+    game_steps: int = 3000  # env steps of the online game (0: offline only)
 
 
 def _lerobot_train() -> str:
@@ -124,7 +127,26 @@ def run_demo(cfg: DemoConfig) -> dict:
     checkpoint = train(cfg)
     rows = parse_training_log(cfg.output_dir / "train.log")
     plot_losses(rows, cfg.log_freq, cfg.output_dir / "training_losses.png")
+    summary = {"checkpoint": str(checkpoint), "train_steps": cfg.steps, "final_metrics": rows[-1] if rows else {},
+               "eval_episodes": cfg.eval_episodes, "config": {k: str(v) for k, v in asdict(cfg).items()}}
+    if cfg.game_steps > 0:
+        summary.update(play_game(cfg, checkpoint))
+    else:
+        summary.update(evaluate_offline(cfg, checkpoint))
+    (cfg.output_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    before, after = summary["success_before"], summary.get("success_after")
+    print(f"\nPickCube-v1 over {cfg.eval_episodes} unseen seeds, offline policy: success_once = "
+          f"{before['success_once']:.0%}, success_at_end = {before['success_at_end']:.0%}")
+    if after is not None:
+        print(f"after {summary['game']['env_steps']} env steps of game {cfg.game_preset}: success_once = "
+              f"{after['success_once']:.0%}, success_at_end = {after['success_at_end']:.0%}")
+        print(f"game curves: {cfg.output_dir / 'game' / 'game_curves.png'}\nbeta_t in rerun: "
+              f"rerun {cfg.output_dir / 'game' / 'game.rrd'}")
+    print(f"offline checkpoint: {checkpoint}\nloss plot: {cfg.output_dir / 'training_losses.png'}")
+    return summary
 
+
+def evaluate_offline(cfg: DemoConfig, checkpoint: Path) -> dict:
     import lerobot_policy_magic  # noqa: F401  (registers the policy type)
     from lerobot.policies.factory import make_pre_post_processors
     from lerobot_policy_magic import MagicPolicy
@@ -135,20 +157,21 @@ def run_demo(cfg: DemoConfig) -> dict:
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
     result = evaluate_policy(policy, pre, post, task=cfg.task, n_episodes=cfg.eval_episodes, seed=cfg.eval_seed)
     result.save(cfg.output_dir / "eval.json")
-    summary = {
-        "checkpoint": str(checkpoint),
-        "train_steps": cfg.steps,
-        "final_metrics": rows[-1] if rows else {},
-        "success_once": result.success_once,
-        "success_at_end": result.success_at_end,
-        "eval_episodes": result.n_episodes,
-        "config": {k: str(v) for k, v in asdict(cfg).items()},
-    }
-    (cfg.output_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    print(f"\nPickCube-v1 success rate over {result.n_episodes} unseen seeds: "
-          f"success_once = {result.success_once:.0%}, success_at_end = {result.success_at_end:.0%}")
-    print(f"checkpoint: {checkpoint}\nloss plot:  {cfg.output_dir / 'training_losses.png'}")
-    return summary
+    return {"success_before": {"success_once": result.success_once, "success_at_end": result.success_at_end}}
+
+
+def play_game(cfg: DemoConfig, checkpoint: Path) -> dict:
+    from lerobot_magic.game.config import GameConfig, GameEnvConfig, PolicySource
+    from lerobot_magic.game.loop import run_game
+
+    game = run_game(GameConfig(
+        policy=PolicySource(path=str(checkpoint)), env=GameEnvConfig(task=cfg.task),
+        dataset_root=cfg.dataset_root, dataset_repo_id=cfg.dataset_repo_id, output_dir=cfg.output_dir / "game",
+        preset=cfg.game_preset, seed=cfg.seed, env_steps=cfg.game_steps, eval_episodes=cfg.eval_episodes,
+        eval_seed=cfg.eval_seed, save_freq=cfg.game_steps, rerun="save"))
+    return {"success_before": game["success_before"], "success_after": game["success_after"],
+            "game": {k: game[k] for k in ("preset", "env_steps", "learner_updates", "episodes", "beta",
+                                          "checkpoint", "rerun", "wall_s")}}
 
 
 def main() -> None:

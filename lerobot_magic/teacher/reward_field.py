@@ -36,6 +36,9 @@ class Teacher(nn.Module):
         super().__init__()
         if weights.negatives not in ("structured", "naive"):
             raise ValueError(f"teacher negatives must be 'structured' or 'naive'; got {weights.negatives!r}")
+        if weights.lambda_ebm < 0 or weights.lambda_fm < 0 or weights.lambda_ebm + weights.lambda_fm == 0:
+            raise ValueError(f"the Teacher needs lambda_ebm, lambda_fm >= 0, not both 0; got "
+                             f"lambda_ebm={weights.lambda_ebm}, lambda_fm={weights.lambda_fm}")
         self.weights = weights
         self.position_scale = position_scale
         segment_dim = horizon * POSE_DIM
@@ -47,28 +50,50 @@ class Teacher(nn.Module):
         """InfoNCE on the EBM head + flow matching on the FM head, both on expert segments."""
         return self.loss_from_features(self.encoder(obs), tau, tau_shifted)
 
-    def loss_from_features(self, s: Tensor, tau: Tensor, tau_shifted: Tensor) -> tuple[Tensor, dict]:
-        """`loss` for an already encoded state s = encoder(obs), so a caller that also needs R_T encodes once."""
-        if self.weights.negatives == "structured":
-            negatives = structured_negatives(tau, tau_shifted, self.position_scale)
-        else:
-            negatives = naive_negatives(tau)
-        energy_pos, energy_neg = self.ebm(s, tau), self.ebm(s, negatives)
-        nce, nce_info = infonce_loss(energy_pos, energy_neg, self.weights.temperature)
-        # Without this the energies drift together and R_EBM walks into the clip (seen in training).
-        energy_reg = self.weights.energy_reg * (energy_pos.pow(2).mean() + energy_neg.pow(2).mean())
-        fm_loss, fm_info = self.fm.loss(s, tau)
-        info = {**nce_info, **fm_info, "energy_reg": energy_reg.item()}
-        with torch.no_grad():  # how far R_EBM separates experts from each negative kind (free: energies exist)
-            margin = (energy_neg - energy_pos[:, None]) / self.weights.temperature
-            info["ebm_margin"] = margin.mean().item()
-            for k, name in enumerate(NEGATIVE_NAMES[self.weights.negatives]):
-                info[f"ebm_margin_{name}"] = margin[:, k].mean().item()
-        return nce + energy_reg + fm_loss, info
+    def loss_from_features(self, s: Tensor, tau: Tensor, tau_shifted: Tensor,
+                           extra_negatives: Tensor | None = None) -> tuple[Tensor, dict]:
+        """`loss` for an already encoded state s = encoder(obs), so a caller that also needs R_T encodes once.
+
+        `extra_negatives` (B, L, H, 10) join the K structured (or naive) ones: in the online game these
+        are the Learner's own segments from the expert's states, the adversarial half of the game.
+        A head whose weight is 0 (ablations A2, A3) is not trained.
+        """
+        w = self.weights
+        loss, info = tau.new_zeros(()), {}
+        if w.lambda_ebm > 0:
+            if w.negatives == "structured":
+                negatives = structured_negatives(tau, tau_shifted, self.position_scale)
+            else:
+                negatives = naive_negatives(tau)
+            names = list(NEGATIVE_NAMES[w.negatives])
+            if extra_negatives is not None:
+                negatives = torch.cat([negatives, extra_negatives], dim=1)
+                names += [f"learner{k}" if extra_negatives.shape[1] > 1 else "learner"
+                          for k in range(extra_negatives.shape[1])]
+            energy_pos, energy_neg = self.ebm(s, tau), self.ebm(s, negatives)
+            nce, nce_info = infonce_loss(energy_pos, energy_neg, w.temperature)
+            # Without this the energies drift together and R_EBM walks into the clip (seen in training).
+            energy_reg = w.energy_reg * (energy_pos.pow(2).mean() + energy_neg.pow(2).mean())
+            loss = loss + nce + energy_reg
+            info.update(nce_info, energy_reg=energy_reg.item())
+            with torch.no_grad():  # how far R_EBM separates experts from each negative kind (free: energies exist)
+                margin = (energy_neg - energy_pos[:, None]) / w.temperature
+                info["ebm_margin"] = margin.mean().item()
+                for k, name in enumerate(names):
+                    info[f"ebm_margin_{name}"] = margin[:, k].mean().item()
+        if w.lambda_fm > 0:
+            fm_loss, fm_info = self.fm.loss(s, tau)
+            loss = loss + fm_loss
+            info.update(fm_info)
+        return loss, info
 
     def reward_from_features(self, s: Tensor, tau: Tensor) -> Tensor:
         w = self.weights
-        r = w.lambda_ebm * -self.ebm(s, tau) / w.temperature + w.lambda_fm * self.fm.reward(s, tau)
+        r = tau.new_zeros(tau.shape[0])
+        if w.lambda_ebm > 0:
+            r = r + w.lambda_ebm * -self.ebm(s, tau) / w.temperature
+        if w.lambda_fm > 0:
+            r = r + w.lambda_fm * self.fm.reward(s, tau)
         return r.clamp(-w.reward_clip, w.reward_clip)
 
     def reward(self, obs: Tensor, tau: Tensor) -> Tensor:

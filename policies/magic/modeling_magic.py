@@ -87,7 +87,7 @@ class MagicPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """(B, H, 7) pd_ee_pose targets for the next segment."""
-        s = self.eye(*self._eye_inputs(batch))
+        s = self.encode(batch)
         g = self.brain.sample(s)
         tau = self.muscle.sample(s, g, batch[OBS_TCP_POSE])
         actions = segment_to_actions(tau, batch[OBS_TCP_POSE], self.config.position_scale)
@@ -103,13 +103,13 @@ class MagicPolicy(PreTrainedPolicy):
         return self._action_queue.popleft()
 
     # ------------------------------------------------------------------ inputs
-    def _eye_inputs(self, obs: dict[str, Tensor]) -> tuple[Tensor, Tensor | None, dict[str, Tensor]]:
+    def eye_inputs(self, obs: dict[str, Tensor]) -> tuple[Tensor, Tensor | None, dict[str, Tensor]]:
         proprio = torch.cat([obs[OBS_STATE], tcp_features(obs[OBS_TCP_POSE])], dim=-1)
         env_state = obs.get(OBS_ENV_STATE) if self.config.has_env_state else None
         images = {k: obs[k] for k in self.config.camera_keys}
         return proprio, env_state, images
 
-    def _teacher_obs(self, obs: dict[str, Tensor]) -> Tensor:
+    def teacher_obs_of(self, obs: dict[str, Tensor]) -> Tensor:
         parts = [obs[OBS_STATE], tcp_features(obs[OBS_TCP_POSE])]
         if self.config.has_env_state:
             parts.append(obs[OBS_ENV_STATE])
@@ -144,11 +144,11 @@ class MagicPolicy(PreTrainedPolicy):
 
         B = tau.shape[0]
         both = {k: torch.cat([obs_now[k], obs_next[k]]) for k in obs_now}
-        s_now, s_next = self.eye(*self._eye_inputs(both)).split(B)
+        s_now, s_next = self.eye(*self.eye_inputs(both)).split(B)
 
         muscle_loss, muscle_info = self.muscle.loss(s_now, g, tcp_now, tau)
         brain_loss, brain_info = self.brain.loss(s_now, g)
-        teacher_obs = self._teacher_obs(obs_now)
+        teacher_obs = self.teacher_obs_of(obs_now)
         s_teacher = self.teacher.encoder(teacher_obs)
         teacher_loss, teacher_info = self.teacher.loss_from_features(s_teacher, tau, tau_shifted)
 
@@ -190,18 +190,30 @@ class MagicPolicy(PreTrainedPolicy):
         }
         return loss, info
 
+    def encode(self, obs: dict[str, Tensor]) -> Tensor:
+        """s_t = Eye(observation) for a normalised (B, ...) observation batch."""
+        return self.eye(*self.eye_inputs(obs))
+
     def coupling_weights(self, s: Tensor, g: Tensor, tcp_pose: Tensor, teacher_obs: Tensor,
-                         r_teacher: Tensor) -> tuple[Tensor, dict]:
-        """beta_t per sample, from the configured coupling, at the Learner's (s, g)."""
+                         r_teacher: Tensor, step: int | None = None, direction_fn=None) -> tuple[Tensor, dict]:
+        """beta_t per sample, from the configured coupling, at the Learner's (s, g).
+
+        `step` is the Learner update count that drives the warm-up (offline: `num_updates`; the online
+        game passes its own count, so the game warms up afresh). `direction_fn(tau) -> v~_T` replaces
+        the learned Teacher's direction (the oracle Teacher, A4).
+        """
         c = self.config
+        step = int(self.num_updates.item()) if step is None else step
+        if direction_fn is None:
+            direction_fn = lambda tau: self.teacher.direction(teacher_obs, tau)  # noqa: E731
         inputs = CouplingInputs(teacher_reward=r_teacher, subgoal=g)
-        if c.coupling in ("agreement", "advantage") and self.num_updates.item() >= c.warmup_steps:
-            v_t, _ = self.muscle.pullback(s, g, tcp_pose, lambda tau: self.teacher.direction(teacher_obs, tau))
+        if c.coupling in ("agreement", "advantage") and step >= c.warmup_steps:
+            v_t, _ = self.muscle.pullback(s, g, tcp_pose, direction_fn)
             inputs.teacher_direction = v_t
             inputs.grad_q_task = self.critic.task_value_gradient(s, g)
             inputs.q_task = lambda g_: self.critic.q_task(s, g_).min(0).values
         beta = coupling_beta(
-            c.coupling, inputs, step=int(self.num_updates.item()), warmup_steps=c.warmup_steps, beta_0=c.beta_0,
+            c.coupling, inputs, step=step, warmup_steps=c.warmup_steps, beta_0=c.beta_0,
             threshold=c.coupling_threshold, step_size=c.coupling_step_size, temperature=c.coupling_temperature,
             beta_fixed=c.beta_fixed,
         )

@@ -1,0 +1,1 @@
+"""The MAGIC game: the coupling-aware online fine-tune loop (`magic-finetune`)."""

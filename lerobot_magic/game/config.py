@@ -1,0 +1,127 @@
+"""`magic-finetune`'s configuration (draccus, like LeRobot's scripts): every knob of the online game."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot.configs.default import WandBConfig
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+TEACHERS = ("learned", "oracle", "none")  # the learned reward field, the scripted expert (A4), no Teacher (A1, A9, A10)
+ACTORS = ("critic", "bc")  # ISFM weighted by Q_shaped, or behaviour cloning on D_E (DAgger-style A9, A10)
+QUERIES = ("none", "random", "thrifty", "dagger")  # when the scripted expert is asked (see interventions.py)
+RERUN_MODES = ("spawn", "save", "off")
+
+
+@dataclass
+class PolicySource:
+    path: str | None = None  # offline checkpoint folder (.../pretrained_model) or Hub repo id; None = from scratch
+    # From scratch only (a checkpoint carries its own architecture):
+    hidden_dim: int = 256
+    feature_dim: int = 128
+    num_layers: int = 3
+    teacher_state_dim: int = 128
+    brain_flow_steps: int = 10
+    muscle_flow_steps: int = 10
+    device: str = "cpu"
+
+
+@dataclass
+class GameEnvConfig:
+    task: str = "PickCube-v1"
+    obs_type: str = "state"  # "state" or "rgb"; must match the policy's input features
+    reward: str = "sparse"  # R_env: "sparse" (success) or "normalized_dense" (ManiSkill's shaped reward)
+    num_envs: int = 1  # sub-scenes of one env: 1 on physx_cpu, hundreds on physx_cuda
+    sim_backend: str = "cpu"  # "cpu" or "gpu"
+    max_episode_steps: int | None = None  # default: the task's budget (envs/maniskill.py::TASKS)
+
+
+@dataclass
+class GameConfig:
+    policy: PolicySource = field(default_factory=PolicySource)
+    env: GameEnvConfig = field(default_factory=GameEnvConfig)
+    dataset_root: Path = REPO_ROOT / "datasets" / "pickcube_state"  # expert demos: D_E and the demo replay
+    dataset_repo_id: str = "local/pickcube_state"
+    output_dir: Path = Path("outputs/finetune")
+    resume: bool = False  # continue from output_dir/checkpoints/last
+    preset: str = "A0"  # one of lerobot_magic.game.presets.PRESETS, or "custom" to use the fields below as given
+    seed: int = 0
+    env_seed: int = 100_000  # online episodes use seeds env_seed, env_seed + 1, ... (demos use 0..)
+
+    # --- the clock ---
+    env_steps: int = 20_000  # total env steps (all sub-envs) of the run
+    learning_starts: int = 256  # env steps of online data before the first update
+    updates_per_segment: int = 2  # Learner updates per executed segment (per sub-env)
+
+    # --- Learner ---
+    batch_size: int = 128
+    demo_fraction: float = 0.5  # share of each Learner batch drawn from D_E (the rest from the online buffer)
+    learner_lr: float = 3e-4  # alpha^L_0
+    learner_kappa: float = 0.9  # alpha^L_n = alpha^L_0 / (1 + n / schedule_n0)^learner_kappa
+    alpha: float = 1.0  # entropy temperature of the ISFM actor (> 0, Proposition 1)
+    actor_candidates: int = 4  # Brain samples per state weighed against the buffer's subgoal
+    finetune_muscle: bool = True  # keep fitting the Muscle to D_E's segments while it executes
+    warmup_steps: int = 200  # N_warm: Learner updates with beta = beta_0 before the coupling decides
+    grad_clip_norm: float = 10.0
+    replay_capacity: int = 100_000  # online segments kept
+
+    # --- Teacher (the fast player) ---
+    teacher_steps: int = 2  # N_T Teacher updates per Learner update
+    teacher_batch_size: int = 64
+    teacher_lr: float = 1e-3  # alpha^T_0
+    teacher_kappa: float = 0.6  # < learner_kappa, so alpha^L_n / alpha^T_n -> 0
+    schedule_n0: float = 5000.0
+    learner_negatives: bool = True  # the Learner's own segment at each expert state joins the K negatives
+
+    # --- set by the preset (see presets.py) ---
+    teacher: str = "learned"
+    actor: str = "critic"
+    queries: str = "none"
+
+    # --- interventions and expert queries ---
+    query_budget: int = 200  # segments the expert may be asked for (takeovers or labels); -1 = unlimited
+    query_probability: float = 0.1  # queries="random": chance a segment is taken over
+    thrifty_novelty_quantile: float = 0.9  # novelty threshold = this quantile of the Brain's spread on demo states
+    thrifty_risk_threshold: float = 0.5  # takeover when 1 - Q_task (success estimate) exceeds this
+    thrifty_samples: int = 8  # Brain samples per state for the novelty estimate
+
+    # --- observability, checkpoints ---
+    log_freq: int = 50  # Learner updates between logged metric rows
+    eval_freq: int = 0  # env steps between evaluations (0: only before and after)
+    eval_episodes: int = 10
+    eval_seed: int = 1_000_000
+    save_freq: int = 5000  # env steps between atomic checkpoints
+    rerun: str = "save"  # "spawn" a viewer, "save" output_dir/game.rrd, or "off"
+    wandb: WandBConfig = field(default_factory=WandBConfig)
+    push_to_hub: bool = False
+    hub_repo_id: str | None = None
+    progress: bool = True
+
+    def __post_init__(self):
+        # draccus reads flag values as YAML, where a bare `off` is the boolean false.
+        if self.rerun in (False, "False", "false"):
+            self.rerun = "off"
+
+    def validate(self) -> None:
+        from lerobot_magic.envs.maniskill import task_spec
+
+        task_spec(self.env.task)
+        for name, value, allowed in (("teacher", self.teacher, TEACHERS), ("actor", self.actor, ACTORS),
+                                     ("queries", self.queries, QUERIES), ("rerun", self.rerun, RERUN_MODES)):
+            if value not in allowed:
+                raise ValueError(f"--{name} must be one of {allowed}; got {value!r}")
+        if not 0.0 <= self.demo_fraction <= 1.0:
+            raise ValueError(f"--demo_fraction must be in [0, 1]; got {self.demo_fraction}")
+        if self.alpha <= 0:
+            raise ValueError(f"--alpha (entropy temperature) must be > 0 (Proposition 1); got {self.alpha}")
+        if self.teacher_steps < 1 and self.teacher == "learned":
+            raise ValueError(f"--teacher_steps (N_T) must be >= 1 with a learned Teacher; got {self.teacher_steps}")
+        if self.env_steps < 1 or self.updates_per_segment < 0:
+            raise ValueError(f"--env_steps must be >= 1 and --updates_per_segment >= 0; got "
+                             f"{self.env_steps}, {self.updates_per_segment}")
+        if self.push_to_hub and not self.hub_repo_id:
+            raise ValueError("--push_to_hub=true needs --hub_repo_id=<user>/<name>")
+        if self.env.sim_backend == "cpu" and self.env.num_envs != 1:
+            raise ValueError(f"physx_cpu runs one env per process; got --env.num_envs={self.env.num_envs}")

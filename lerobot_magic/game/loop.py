@@ -1,0 +1,353 @@
+"""`run_game`: the online game, from an offline checkpoint (or from scratch) to a fine-tuned policy.
+
+Per segment: the Learner decides (Eye -> Brain -> Muscle), the expert may be asked (lookahead for the
+oracle Teacher and DAgger's labels, a takeover for interventions), the env executes the segment, the
+transition goes to the online buffer (and to D_E when an expert made it), rerun gets beta_t and the
+segment, then `updates_per_segment` Learner updates run, each followed by N_T Teacher updates.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from lerobot_magic.envs.maniskill import OBS_ENV_STATE, OBS_IMAGES_PREFIX, OBS_STATE, OBS_TCP_POSE, ensure_vulkan_icd
+from lerobot_magic.game.checkpoint import (PRETRAINED, last_checkpoint, load_game_state, remove_partial,
+                                           save_checkpoint, set_rng_state)
+from lerobot_magic.game.config import GameConfig
+from lerobot_magic.game.interventions import QueryCounter, QueryGate
+from lerobot_magic.game.observe import RRD_NAME, MetricsLog, RerunLog, plot_curves
+from lerobot_magic.game.players import Players, check_finite
+from lerobot_magic.game.presets import get_preset
+from lerobot_magic.game.replay import SegmentReplay, demo_transitions, make_transitions, to_tensor_obs
+from lerobot_magic.game.segment_env import SegmentEnv
+from lerobot_magic.segments import actions_to_segment, subgoal_of
+
+
+# ---------------------------------------------------------------------------- setup
+def load_policy(cfg: GameConfig, checkpoint: Path | None = None):
+    """The policy and its processors: from a checkpoint (the offline one, or the game's own on resume)
+    or built from scratch on the demo dataset's features and statistics."""
+    import lerobot_policy_magic  # noqa: F401  (registers the policy type)
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
+    from lerobot_policy_magic import MagicConfig, MagicPolicy
+
+    source = str(checkpoint) if checkpoint is not None else cfg.policy.path
+    if source is not None:
+        policy = MagicPolicy.from_pretrained(source)
+        pre, post = make_pre_post_processors(policy.config, pretrained_path=source)
+    else:
+        meta = LeRobotDatasetMetadata(cfg.dataset_repo_id, root=cfg.dataset_root)
+        p = cfg.policy
+        config = MagicConfig(hidden_dim=p.hidden_dim, feature_dim=p.feature_dim, num_layers=p.num_layers,
+                             teacher_state_dim=p.teacher_state_dim, brain_flow_steps=p.brain_flow_steps,
+                             muscle_flow_steps=p.muscle_flow_steps, device=p.device, push_to_hub=False)
+        policy = make_policy(config, ds_meta=meta)
+        pre, post = make_pre_post_processors(policy.config, dataset_stats=meta.stats)
+    policy.train()
+    return policy, pre, post
+
+
+def apply_preset(cfg: GameConfig, policy) -> str:
+    """Write the preset's values into both configs (and the Teacher's weights); returns its description."""
+    if cfg.preset == "custom":
+        description = "custom (flags as given)"
+    else:
+        preset = get_preset(cfg.preset)
+        for key, value in preset.game.items():
+            setattr(cfg, key, value)
+        for key, value in preset.policy.items():
+            setattr(policy.config, key, value)
+        description = preset.description
+    c = policy.config
+    c.warmup_steps = cfg.warmup_steps
+    policy.teacher.weights = replace(policy.teacher.weights, lambda_ebm=c.lambda_ebm, lambda_fm=c.lambda_fm,
+                                     negatives=c.teacher_negatives)
+    cfg.validate()
+    return description
+
+
+def policy_obs_keys(policy) -> list[str]:
+    keys = [OBS_STATE, OBS_TCP_POSE, *policy.config.camera_keys]
+    if policy.config.has_env_state:
+        keys.append(OBS_ENV_STATE)
+    return keys
+
+
+# ---------------------------------------------------------------------------- the run
+class Game:
+    def __init__(self, cfg: GameConfig):
+        ensure_vulkan_icd()
+        self.cfg = cfg
+        out = Path(cfg.output_dir)
+        resume_from = None
+        if cfg.resume:
+            resume_from = last_checkpoint(out)
+            if resume_from is None:
+                raise FileNotFoundError(f"--resume=true but {str(out / 'checkpoints' / 'last')!r} does not exist")
+            remove_partial(out)
+        elif out.exists() and any(out.iterdir()):
+            raise FileExistsError(f"output_dir {str(out)!r} is not empty; pass --resume=true to continue it "
+                                  "or choose another --output_dir")
+        out.mkdir(parents=True, exist_ok=True)
+        self.out = out
+        torch.manual_seed(cfg.seed)
+        np.random.seed(cfg.seed)
+
+        self.policy, self.pre, self.post = load_policy(cfg, resume_from / PRETRAINED if resume_from else None)
+        self.preset_description = apply_preset(cfg, self.policy)
+        self.players = Players(self.policy, self.pre, cfg)
+        c = self.policy.config
+        self.obs_keys = policy_obs_keys(self.policy)
+
+        demos = demo_transitions(cfg.dataset_root, cfg.dataset_repo_id, c.horizon, c.time_shift, c.gamma,
+                                 c.position_scale, self.obs_keys)
+        num_demo_rows = len(demos["reward"])
+        self.expert_buffer = SegmentReplay(num_demo_rows + max(cfg.query_budget, 0) * cfg.env.num_envs
+                                           if cfg.query_budget >= 0 else num_demo_rows + cfg.replay_capacity)
+        self.expert_buffer.add(demos)
+        self.online = SegmentReplay(cfg.replay_capacity)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.counter = QueryCounter(cfg.query_budget)
+        self.gate = QueryGate(cfg.queries, self.counter, self.rng, cfg.query_probability,
+                              risk_threshold=cfg.thrifty_risk_threshold)
+        self.sampler = torch.Generator().manual_seed(cfg.seed)
+        self.state = {"env_step": 0, "segments": 0, "episodes": 0, "episode_successes": 0, "evals": [],
+                      "next_env_seed": cfg.env_seed, "elapsed_s": 0.0}
+        self.metrics = MetricsLog(out, cfg.wandb, run_config=_jsonable(asdict(cfg)))
+        if resume_from is not None:
+            self._restore(resume_from)
+        elif cfg.queries == "thrifty":
+            self.gate.novelty_threshold = self._novelty_threshold()
+        self.env = SegmentEnv(cfg.env.task, cfg.env.obs_type, cfg.env.num_envs, cfg.env.sim_backend, cfg.env.reward,
+                              cfg.env.max_episode_steps, c.horizon, seed=self.state["next_env_seed"],
+                              with_expert=self.needs_expert)
+        # An .rrd cannot be appended to: a resumed run records into its own file.
+        self.rerun = RerunLog(cfg.rerun, out, RRD_NAME if resume_from is None
+                              else f"game_from_{self.state['env_step']:09d}.rrd")
+        (out / "game_config.json").write_text(json.dumps(_jsonable(asdict(cfg)), indent=2))
+
+    @property
+    def needs_expert(self) -> bool:
+        return self.cfg.teacher == "oracle" or self.cfg.queries != "none"
+
+    def _novelty_threshold(self) -> float:
+        rows = self.expert_buffer.sample(min(512, len(self.expert_buffer)), self.sampler)
+        obs = {k[4:]: v for k, v in rows.items() if k.startswith("obs/")}
+        novelty = self.players.novelty(obs, self.cfg.thrifty_samples)
+        return float(torch.quantile(novelty, self.cfg.thrifty_novelty_quantile))
+
+    # ------------------------------------------------------------------ checkpoints
+    def game_state(self) -> dict:
+        return {"state": self.state, "players": self.players.state_dict(), "online": self.online.state_dict(),
+                "expert_buffer": self.expert_buffer.state_dict(), "counter": asdict(self.counter),
+                "novelty_threshold": self.gate.novelty_threshold, "sampler": self.sampler.get_state(),
+                "numpy_rng": self.rng.bit_generator.state, "config": _jsonable(asdict(self.cfg))}
+
+    def save(self) -> Path:
+        self.state["next_env_seed"] = self.env.next_seed  # a resumed run starts fresh episodes after these
+        return save_checkpoint(self.out, self.state["env_step"], self.policy, self.pre, self.post, self.game_state())
+
+    def _restore(self, checkpoint: Path) -> None:
+        saved = load_game_state(checkpoint)
+        self.state = saved["state"]
+        self.players.load_state_dict(saved["players"])
+        self.online.load_state_dict(saved["online"])
+        self.expert_buffer.load_state_dict(saved["expert_buffer"])
+        self.counter.__dict__.update(saved["counter"])
+        self.gate.novelty_threshold = saved["novelty_threshold"]
+        self.sampler.set_state(saved["sampler"])
+        self.rng.bit_generator.state = saved["numpy_rng"]
+        set_rng_state(saved["rng"])
+        self.metrics.truncate_after(self.state["env_step"])
+        print(f"resumed from {checkpoint} at env step {self.state['env_step']}", flush=True)
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self) -> dict:
+        from lerobot_magic.evaluation import evaluate_policy
+
+        cfg = self.cfg
+        result = evaluate_policy(self.policy, self.pre, self.post, task=cfg.env.task, n_episodes=cfg.eval_episodes,
+                                 seed=cfg.eval_seed, obs_mode=cfg.env.obs_type,
+                                 max_episode_steps=cfg.env.max_episode_steps, progress=cfg.progress)
+        self.policy.train()
+        entry = {"env_step": self.state["env_step"], "success_once": result.success_once,
+                 "success_at_end": result.success_at_end, "n_episodes": result.n_episodes}
+        self.state["evals"].append(entry)
+        return entry
+
+    # ------------------------------------------------------------------ one segment
+    def play_segment(self) -> dict:
+        cfg, env, c = self.cfg, self.env, self.policy.config
+        obs = to_tensor_obs({k: env.obs[k] for k in self.obs_keys})
+        for key, value in obs.items():
+            check_finite(f"observation {key!r}", value, f" at env step {self.state['env_step']}")
+        decision = self.players.decide(obs)
+        n = env.num_envs
+        lookahead, tau_expert = None, None
+        label = self.gate.label(n)
+        if cfg.teacher == "oracle" or label.any():
+            lookahead = env.expert_lookahead()
+            tau_expert = actions_to_segment(torch.from_numpy(lookahead.actions), obs[OBS_TCP_POSE], c.position_scale)
+        takeover = np.zeros(n, dtype=bool)
+        if cfg.queries in ("random", "thrifty"):
+            novelty = success = None
+            if cfg.queries == "thrifty":
+                novelty = self.players.novelty(obs, cfg.thrifty_samples)
+                success = self.players.success_estimate(obs, decision.subgoal)
+            takeover = self.gate.takeover(n, novelty, success)
+
+        remaining = cfg.env_steps - self.state["env_step"]
+        result = env.run_segment(decision.actions, takeover, max_steps=max(1, -(-remaining // n)))
+        check_finite("reward", result.rewards, f" at env step {self.state['env_step']}")
+        next_obs = to_tensor_obs({k: result.next_obs[k] for k in self.obs_keys})
+        took_over = torch.from_numpy(result.took_over)
+        tau_exec = actions_to_segment(torch.from_numpy(result.actions), obs[OBS_TCP_POSE], c.position_scale)
+        subgoal = torch.where(took_over[:, None], subgoal_of(tau_exec), decision.subgoal.cpu())
+        rows = make_transitions(
+            obs, torch.from_numpy(result.actions), subgoal, torch.from_numpy(result.rewards),
+            torch.from_numpy(result.num_steps), torch.from_numpy(result.terminated), torch.from_numpy(result.truncated),
+            next_obs, expert=took_over, intervention=took_over, time_shift=c.time_shift, gamma=c.gamma,
+            position_scale=c.position_scale, tau_expert=tau_expert)
+        self.online.add(rows)
+        if took_over.any():
+            self.expert_buffer.add({k: v[took_over] for k, v in rows.items()})
+        if label.any():
+            labelled = torch.from_numpy(label)
+            label_rows = make_transitions(
+                obs, torch.from_numpy(lookahead.actions), None, torch.from_numpy(lookahead.rewards),
+                torch.from_numpy(lookahead.num_steps), torch.from_numpy(lookahead.terminated),
+                torch.from_numpy(lookahead.truncated), to_tensor_obs({k: lookahead.next_obs[k] for k in self.obs_keys}),
+                expert=labelled, intervention=labelled, time_shift=c.time_shift, gamma=c.gamma,
+                position_scale=c.position_scale, tau_expert=tau_expert)
+            self.expert_buffer.add({k: v[labelled] for k, v in label_rows.items()})
+
+        assessment = self.players.assess(obs, decision, tau_exec.to(decision.tau.device),
+                                         None if tau_expert is None else tau_expert.to(decision.tau.device))
+        values = {"coupling/beta": assessment["beta"][0], "teacher/R_T": assessment["teacher_reward"][0],
+                  "critic/Q_task": assessment["q_task"][0], "critic/Q_shaped": assessment["q_shaped"][0]}
+        step0 = self.state["env_step"]
+        tcp0 = obs[OBS_TCP_POSE][0, :3].numpy()
+        self.rerun.segment(step0, int(result.num_steps[0]), {k: float(v) for k, v in values.items()},
+                           result.rewards[0], result.success[0], result.actions[0, :, :3], tcp0,
+                           bool(result.took_over[0]))
+        self.state["env_step"] += int(result.num_steps.sum())
+        self.state["segments"] += n
+        for episode in env.drain_finished():
+            self.state["episodes"] += 1
+            self.state["episode_successes"] += int(episode["success_once"])
+        return {"beta_segment": float(assessment["beta"].mean())}
+
+    # ------------------------------------------------------------------ the loop
+    def run(self) -> dict:
+        cfg = self.cfg
+        if not self.state["evals"]:
+            before = self.evaluate()
+            print(f"before the game: success_once {before['success_once']:.0%}, "
+                  f"success_at_end {before['success_at_end']:.0%}", flush=True)
+        self.env.reset()
+        next_eval = (self.state["env_step"] // cfg.eval_freq + 1) * cfg.eval_freq if cfg.eval_freq else None
+        next_save = (self.state["env_step"] // cfg.save_freq + 1) * cfg.save_freq
+        bar = tqdm(total=cfg.env_steps, initial=self.state["env_step"], desc=f"game {cfg.preset} {cfg.env.task}",
+                   disable=not cfg.progress)
+        start = time.time() - self.state["elapsed_s"]
+        last_row: dict = {}
+        try:
+            while self.state["env_step"] < cfg.env_steps:
+                before_step = self.state["env_step"]
+                seg = self.play_segment()
+                bar.update(self.state["env_step"] - before_step)
+                if self.state["env_step"] >= cfg.learning_starts and len(self.online) > 0:
+                    for _ in range(cfg.updates_per_segment * self.env.num_envs):
+                        row = self.update()
+                        if row is not None:
+                            last_row = row
+                            bar.set_postfix(beta=f"{row.get('coupling/beta_mean', 0):.2f}",
+                                            q_task=f"{row['critic/q_task_mean']:.2f}",
+                                            queries=self.counter.used, refresh=False)
+                self.state["elapsed_s"] = time.time() - start
+                if next_eval is not None and self.state["env_step"] >= next_eval and self.state["env_step"] < cfg.env_steps:
+                    self.evaluate()
+                    next_eval += cfg.eval_freq
+                if self.state["env_step"] >= next_save and self.state["env_step"] < cfg.env_steps:
+                    self.save()
+                    next_save += cfg.save_freq
+        finally:
+            bar.close()
+            self.env.close()
+        after = self.evaluate()
+        self.state["elapsed_s"] = time.time() - start
+        final = self.save()
+        summary = self.summary(final, after, last_row)
+        (self.out / "summary.json").write_text(json.dumps(summary, indent=2))
+        plot_curves(self.metrics.rows(), self.state["evals"], self.out / "game_curves.png",
+                    f"MAGIC game {cfg.preset} on {cfg.env.task}: {self.preset_description}")
+        self.rerun.close()
+        self.metrics.close()
+        if cfg.push_to_hub:
+            from lerobot_magic.game.hub import push_policy
+
+            push_policy(final / PRETRAINED, cfg.hub_repo_id, summary)
+        return summary
+
+    def update(self) -> dict | None:
+        cfg = self.cfg
+        n_demo = int(round(cfg.batch_size * cfg.demo_fraction))
+        parts = [self.expert_buffer.sample(n_demo, self.sampler)] if n_demo else []
+        if cfg.batch_size - n_demo:
+            parts.append(self.online.sample(cfg.batch_size - n_demo, self.sampler))
+        batch = {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
+        row = self.players.learner_update(batch)
+        if cfg.teacher == "learned":
+            for _ in range(cfg.teacher_steps):
+                row.update(self.players.teacher_update(self.expert_buffer.sample(cfg.teacher_batch_size, self.sampler)))
+            self.players.teacher_sched.step()  # the same clock n as the Learner's schedule
+        if self.players.updates % cfg.log_freq:
+            return None
+        row.update({"env_step": self.state["env_step"], "update": self.players.updates,
+                    "queries/used": self.counter.used, "queries/takeovers": self.counter.takeovers,
+                    "queries/labels": self.counter.labels, "episodes": self.state["episodes"],
+                    "train_success_rate": self.state["episode_successes"] / max(self.state["episodes"], 1),
+                    "expert_buffer": len(self.expert_buffer), "online_buffer": len(self.online)})
+        self.metrics.log(row)
+        return row
+
+    def summary(self, final: Path, after: dict, last_row: dict) -> dict:
+        rows = self.metrics.rows()
+        betas = [r["coupling/beta_mean"] for r in rows if "coupling/beta_mean" in r]
+        evals = self.state["evals"]
+        return {
+            "preset": self.cfg.preset, "description": self.preset_description, "task": self.cfg.env.task,
+            "env_steps": self.state["env_step"], "learner_updates": self.players.updates,
+            "episodes": self.state["episodes"], "segments": self.state["segments"],
+            "success_before": {k: evals[0][k] for k in ("success_once", "success_at_end")},
+            "success_after": {k: after[k] for k in ("success_once", "success_at_end")},
+            "eval_episodes": self.cfg.eval_episodes, "evals": evals,
+            "beta": {"mean": float(np.mean(betas)) if betas else None, "std": float(np.std(betas)) if betas else None,
+                     "last": betas[-1] if betas else None},
+            "queries": asdict(self.counter),
+            "checkpoint": str(final), "wall_s": round(self.state["elapsed_s"], 1),
+            "rerun": str(self.rerun.path) if self.rerun.path else None, "last_metrics": last_row,
+        }
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def run_game(cfg: GameConfig) -> dict:
+    return Game(cfg).run()

@@ -1,0 +1,176 @@
+"""Replay of segment transitions: the unit both players learn from.
+
+A transition is one decision of the Brain and the segment that followed it:
+    obs/<key>        observation at the decision (raw: un-normalised, images uint8 (3, H, W))
+    tau, subgoal     the executed segment in the segment encoding (relative to the TCP at the decision)
+                     and the subgoal g the critics score (the Brain's own g, or the segment's last pose)
+    tau_shifted      the segment `time_shift` steps later (the Teacher's time-shifted negative)
+    reward           sum_k gamma^k r_k over the executed steps; num_steps of them (< H if the episode ended)
+    terminated       the episode ended by success/failure inside the segment: no bootstrap
+    truncated        the step budget ran out inside the segment: bootstrap (stored apart from terminated)
+    next_obs/<key>   observation after the segment (the terminal one when the episode ended)
+    expert           the segment is an expert's (a demo, a takeover or a DAgger label): a Teacher positive
+    intervention     the segment came from an interaction (takeover or label), not the offline demos
+    tau_expert       the expert's segment from the same state (the oracle Teacher's reference; = tau for demos)
+Two buffers play the roles of the paper: D_E (demos + interventions, `expert` rows) and the online
+buffer (every executed segment); the Learner samples both, mixed `demo_fraction` : 1 - demo_fraction.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from lerobot_magic.envs.maniskill import ACTION, OBS_IMAGES_PREFIX, OBS_TCP_POSE
+from lerobot_magic.segments import actions_to_segment, subgoal_of
+
+REWARD, SUCCESS, DONE = "next.reward", "next.success", "next.done"
+
+
+class SegmentReplay:
+    """A fixed-capacity ring buffer of transitions (dict of tensors with a leading batch axis)."""
+
+    def __init__(self, capacity: int):
+        if capacity < 1:
+            raise ValueError(f"replay capacity must be >= 1; got {capacity}")
+        self.capacity = capacity
+        self.storage: dict[str, Tensor] = {}
+        self.size = 0
+        self.cursor = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(self, batch: dict[str, Tensor]) -> None:
+        n = len(next(iter(batch.values())))
+        if not self.storage:
+            self.storage = {k: torch.zeros((self.capacity, *v.shape[1:]), dtype=v.dtype) for k, v in batch.items()}
+        if set(batch) != set(self.storage):
+            raise KeyError(f"transition keys {sorted(batch)} differ from the buffer's {sorted(self.storage)}")
+        for start in range(0, n, self.capacity):  # a batch larger than the buffer keeps its newest rows
+            chunk = {k: v[start : start + self.capacity] for k, v in batch.items()}
+            m = len(next(iter(chunk.values())))
+            idx = (self.cursor + torch.arange(m)) % self.capacity
+            for k, v in chunk.items():
+                self.storage[k][idx] = v.to(self.storage[k].dtype)
+            self.cursor = int((self.cursor + m) % self.capacity)
+            self.size = min(self.size + m, self.capacity)
+
+    def sample(self, n: int, generator: torch.Generator | None = None) -> dict[str, Tensor]:
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        idx = torch.randint(0, self.size, (n,), generator=generator)
+        return {k: v[idx] for k, v in self.storage.items()}
+
+    def where(self, key: str) -> Tensor:
+        """Indices of rows whose boolean column `key` is set."""
+        return torch.nonzero(self.storage[key][: self.size], as_tuple=False).squeeze(-1)
+
+    def state_dict(self) -> dict:
+        return {"capacity": self.capacity, "size": self.size, "cursor": self.cursor,
+                "storage": {k: v[: self.size].clone() for k, v in self.storage.items()}}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.__init__(state["capacity"])
+        if state["size"]:
+            self.add(state["storage"])
+        self.size, self.cursor = state["size"], state["cursor"]
+
+
+def discounted_sum(rewards: Tensor, num_steps: Tensor, gamma: float) -> Tensor:
+    """sum_{k < num_steps} gamma^k r_k for rewards (B, H)."""
+    k = torch.arange(rewards.shape[-1])
+    mask = (k[None] < num_steps[:, None]).to(rewards.dtype)
+    return (rewards * mask * gamma ** k.to(rewards.dtype)).sum(-1)
+
+
+def shifted(actions: Tensor, shift: int) -> Tensor:
+    """(B, H, 7) -> the same segment `shift` steps later, the last target repeated past its end."""
+    H = actions.shape[1]
+    idx = (torch.arange(H) + shift).clamp(max=H - 1)
+    return actions[:, idx]
+
+
+def to_tensor_obs(obs: dict[str, np.ndarray]) -> dict[str, Tensor]:
+    """Env observation (LeRobot keys, images (N, H, W, 3) uint8) -> replay layout (images (N, 3, H, W))."""
+    out = {}
+    for k, v in obs.items():
+        t = torch.from_numpy(np.ascontiguousarray(v))
+        out[k] = t.permute(0, 3, 1, 2).contiguous() if k.startswith(OBS_IMAGES_PREFIX) else t.float()
+    return out
+
+
+def make_transitions(obs: dict[str, Tensor], actions: Tensor, subgoal: Tensor | None, rewards: Tensor,
+                     num_steps: Tensor, terminated: Tensor, truncated: Tensor, next_obs: dict[str, Tensor],
+                     expert: Tensor, intervention: Tensor, time_shift: int, gamma: float, position_scale: float,
+                     tau_expert: Tensor | None = None, actions_shifted: Tensor | None = None) -> dict[str, Tensor]:
+    """Build the replay rows of B segments from their executed `actions` (B, H, 7)."""
+    tcp = obs[OBS_TCP_POSE]
+    tau = actions_to_segment(actions, tcp, position_scale)
+    shifted_actions = shifted(actions, time_shift) if actions_shifted is None else actions_shifted
+    rows = {f"obs/{k}": v for k, v in obs.items()}
+    rows.update({f"next_obs/{k}": v for k, v in next_obs.items()})
+    rows.update(
+        tau=tau,
+        tau_shifted=actions_to_segment(shifted_actions, tcp, position_scale),
+        subgoal=subgoal_of(tau) if subgoal is None else subgoal,
+        reward=discounted_sum(rewards, num_steps, gamma),
+        num_steps=num_steps.long(),
+        terminated=terminated.bool(),
+        truncated=truncated.bool(),
+        expert=expert.bool(),
+        intervention=intervention.bool(),
+        tau_expert=tau if tau_expert is None else tau_expert,
+    )
+    return rows
+
+
+def demo_transitions(root: str | Path, repo_id: str, horizon: int, time_shift: int, gamma: float,
+                     position_scale: float, obs_keys: list[str]) -> dict[str, Tensor]:
+    """Every frame of a LeRobotDataset of demos as the start of a segment transition.
+
+    Indices past an episode's end are clamped to its last frame, as LeRobot pads its delta
+    timestamps; an episode that ends inside a segment ends it: terminated if its last frame is a
+    success (recorded demos end on success), truncated otherwise.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    dataset = LeRobotDataset(repo_id, root=root)
+    columns = dataset.hf_dataset.with_format("torch")[:]
+    missing = [k for k in [*obs_keys, ACTION, REWARD, "episode_index"] if k not in columns]
+    if missing:
+        raise KeyError(f"dataset {str(root)!r} lacks {missing}; it has {sorted(columns)}")
+    episode = columns["episode_index"]
+    n = len(episode)
+    starts = torch.zeros(n, dtype=torch.long)
+    ends = torch.zeros(n, dtype=torch.long)
+    for e in episode.unique():
+        rows = torch.nonzero(episode == e).squeeze(-1)
+        starts[rows], ends[rows] = rows.min(), rows.max() + 1
+    t = torch.arange(n)
+    last = ends - 1
+    window = lambda offset: torch.minimum(t[:, None] + offset + torch.arange(horizon)[None], last[:, None])  # noqa: E731
+    actions = columns[ACTION].float()
+    rewards = columns[REWARD].float().reshape(n)
+    num_steps = torch.minimum(torch.full_like(t, horizon), ends - t)
+    ends_inside = t + horizon >= ends
+    success_at_end = columns[SUCCESS].reshape(n).bool()[last] if SUCCESS in columns else torch.ones(n, dtype=torch.bool)
+    next_index = torch.minimum(t + horizon, last)
+    obs = {k: columns[k] for k in obs_keys}
+    return make_transitions(
+        obs={k: v.float() if not k.startswith(OBS_IMAGES_PREFIX) else v for k, v in obs.items()},
+        actions=actions[window(0)],
+        subgoal=None,
+        rewards=rewards[window(0)],
+        num_steps=num_steps,
+        terminated=ends_inside & success_at_end,
+        truncated=ends_inside & ~success_at_end,
+        next_obs={k: (v.float() if not k.startswith(OBS_IMAGES_PREFIX) else v)[next_index] for k, v in obs.items()},
+        expert=torch.ones(n, dtype=torch.bool),
+        intervention=torch.zeros(n, dtype=torch.bool),
+        time_shift=time_shift, gamma=gamma, position_scale=position_scale,
+        actions_shifted=actions[window(time_shift)],
+    )

@@ -1,0 +1,180 @@
+"""The environment side of the game: a ManiSkill env that executes whole segments.
+
+One call of `run_segment` plays H `pd_ee_pose` targets (the Muscle's segment, or the scripted expert
+when it takes over an env), stops accumulating for a sub-env once its episode ends, and resets ended
+sub-envs with fresh seeds afterwards. `expert_lookahead` asks the scripted expert "what would you do
+from here" for a whole segment by simulating it and restoring the sim state (the oracle Teacher A4
+and DAgger's labels need that). Everything is batched over the env's sub-scenes, so one code path
+serves `physx_cpu` (one env per process) and `physx_cuda` (many).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from lerobot_magic.envs.maniskill import ObservationAdapter, make_maniskill_env, task_spec
+from lerobot_magic.experts.base import make_expert, sim_backend_name
+
+REWARD_MODES = ("sparse", "normalized_dense")
+
+
+@dataclass
+class SegmentResult:
+    """What happened while a segment ran, per sub-env (N, ...), numpy."""
+
+    actions: np.ndarray  # (N, H, 7) executed targets; after an episode's end the last one is repeated
+    rewards: np.ndarray  # (N, H) per-step R_env, 0 after the end
+    success: np.ndarray  # (N, H) bool, per step
+    num_steps: np.ndarray  # (N,) steps executed before the episode ended (H if it did not)
+    terminated: np.ndarray  # (N,) bool: success or failure ended the episode (no bootstrap)
+    truncated: np.ndarray  # (N,) bool: the step budget ran out (bootstrap)
+    next_obs: dict[str, np.ndarray]  # observation after the segment (the terminal one for ended envs)
+    took_over: np.ndarray  # (N,) bool: the expert executed this segment
+
+    @property
+    def done(self) -> np.ndarray:
+        return self.terminated | self.truncated
+
+
+class SegmentEnv:
+    def __init__(self, task: str, obs_mode: str = "state", num_envs: int = 1, sim_backend: str = "cpu",
+                 reward_mode: str = "sparse", max_episode_steps: int | None = None, horizon: int = 16,
+                 seed: int = 0, with_expert: bool = False):
+        if reward_mode not in REWARD_MODES:
+            raise ValueError(f"reward_mode must be one of {REWARD_MODES}; got {reward_mode!r}")
+        self.task, self.num_envs, self.horizon = task, num_envs, horizon
+        self.max_episode_steps = max_episode_steps or task_spec(task).max_episode_steps
+        self.env = make_maniskill_env(task, obs_mode, num_envs=num_envs, sim_backend=sim_backend_name(sim_backend),
+                                      reward_mode=reward_mode, max_episode_steps=self.max_episode_steps)
+        self.unwrapped = self.env.unwrapped
+        self.adapter = ObservationAdapter(self.env, task, obs_mode)
+        self.expert = make_expert(task) if with_expert else None
+        self.next_seed = seed  # episodes use consecutive seeds seed, seed + 1, ...
+        self.episode_seeds = np.zeros(num_envs, dtype=np.int64)
+        self.episode_steps = np.zeros(num_envs, dtype=np.int64)
+        self.success_once = np.zeros(num_envs, dtype=bool)
+        self.obs: dict[str, np.ndarray] = {}
+        self.finished_episodes: list[dict] = []  # {seed, success_once, length}, drained by the loop
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self) -> dict[str, np.ndarray]:
+        seeds = list(range(self.next_seed, self.next_seed + self.num_envs))
+        self.next_seed += self.num_envs
+        raw, _ = self.env.reset(seed=seeds if self.num_envs > 1 else seeds[0])
+        self.episode_seeds[:] = seeds
+        self.episode_steps[:] = 0
+        self.success_once[:] = False
+        if self.expert is not None:
+            self.expert.reset()
+        self.obs = self.adapter(raw)
+        return self.obs
+
+    def _reset_ended(self, ended: np.ndarray) -> None:
+        idx = np.flatnonzero(ended)
+        if len(idx) == 0:
+            return
+        for i in idx:
+            self.finished_episodes.append({"seed": int(self.episode_seeds[i]), "length": int(self.episode_steps[i]),
+                                           "success_once": bool(self.success_once[i])})
+        if len(idx) == self.num_envs:
+            self.reset()
+            return
+        seeds = list(range(self.next_seed, self.next_seed + len(idx)))
+        self.next_seed += len(idx)
+        raw, _ = self.env.reset(seed=seeds, options={"env_idx": torch.as_tensor(idx, device=self.unwrapped.device)})
+        fresh = self.adapter(raw)
+        for key in self.obs:
+            self.obs[key][idx] = fresh[key][idx]
+        self.episode_seeds[idx] = seeds
+        self.episode_steps[idx] = 0
+        self.success_once[idx] = False
+        if self.expert is not None:
+            self.expert.reset(torch.as_tensor(ended, device=self.unwrapped.device))
+
+    # ------------------------------------------------------------------ segments
+    def _play(self, actions: np.ndarray | None, expert_mask: np.ndarray, expert, max_steps: int | None = None) -> SegmentResult:
+        """Step H times (at most `max_steps`); rows in `expert_mask` (or all when `actions` is None) follow `expert`."""
+        N, H = self.num_envs, self.horizon
+        device = self.unwrapped.device
+        executed = np.zeros((N, H, 7), dtype=np.float32)
+        rewards = np.zeros((N, H), dtype=np.float32)
+        success = np.zeros((N, H), dtype=bool)
+        num_steps = np.zeros(N, dtype=np.int64)
+        terminated = np.zeros(N, dtype=bool)
+        truncated = np.zeros(N, dtype=bool)
+        active = np.ones(N, dtype=bool)
+        next_obs = None
+        mask_t = torch.as_tensor(expert_mask, device=device)[:, None]
+        for k in range(min(H, max_steps or H)):
+            if actions is None:
+                action = expert.act(self.env)
+            else:
+                action = torch.as_tensor(actions[:, k], device=device, dtype=torch.float32)
+                if expert_mask.any():
+                    action = torch.where(mask_t, expert.act(self.env).to(action.dtype), action)
+            raw, reward, term, trunc, info = self.env.step(action)
+            a = action.cpu().numpy()
+            executed[active, k] = a[active]
+            rewards[active, k] = reward.cpu().numpy().reshape(N)[active]
+            step_success = info["success"].cpu().numpy().reshape(N).astype(bool)
+            success[active, k] = step_success[active]
+            num_steps[active] += 1
+            term, trunc = term.cpu().numpy().reshape(N).astype(bool), trunc.cpu().numpy().reshape(N).astype(bool)
+            obs = self.adapter(raw)
+            if next_obs is None:
+                next_obs = {key: v.copy() for key, v in obs.items()}
+            else:
+                for key, v in obs.items():
+                    next_obs[key][active] = v[active]
+            ended = active & (term | trunc)
+            terminated |= ended & term
+            truncated |= ended & trunc & ~term
+            active &= ~ended
+            if not active.any():
+                break
+        for k in range(1, H):  # repeat the last executed target after an episode ended (LeRobot pads so too)
+            pad = num_steps <= k
+            executed[pad, k] = executed[pad, k - 1]
+        return SegmentResult(executed, rewards, success, num_steps, terminated, truncated, next_obs,
+                             took_over=expert_mask.copy() if actions is not None else np.ones(N, dtype=bool))
+
+    def run_segment(self, actions: np.ndarray, takeover: np.ndarray | None = None,
+                    max_steps: int | None = None) -> SegmentResult:
+        """Execute (N, H, 7) targets; sub-envs in `takeover` are driven by the scripted expert instead.
+        `max_steps` cuts the segment short (the run's last one) without ending the episode."""
+        takeover = np.zeros(self.num_envs, dtype=bool) if takeover is None else takeover.astype(bool)
+        if takeover.any():
+            if self.expert is None:
+                raise RuntimeError("takeover needs SegmentEnv(with_expert=True)")
+            self.expert.reset(torch.as_tensor(takeover, device=self.unwrapped.device))  # fresh memory on takeover
+        result = self._play(actions, takeover, self.expert, max_steps)
+        self.episode_steps += result.num_steps
+        self.success_once |= result.success.any(1)
+        self.obs = {k: v.copy() for k, v in result.next_obs.items()}
+        self._reset_ended(result.done)
+        return result
+
+    def expert_lookahead(self) -> SegmentResult:
+        """The expert's segment from the current states, simulated and then undone (state, step count)."""
+        if self.expert is None:
+            raise RuntimeError("expert_lookahead needs SegmentEnv(with_expert=True)")
+        state = self.unwrapped.get_state_dict()
+        elapsed = self.unwrapped._elapsed_steps.clone()
+        expert = copy.deepcopy(self.expert)
+        expert.reset()
+        try:
+            return self._play(None, np.ones(self.num_envs, dtype=bool), expert)
+        finally:
+            self.unwrapped.set_state_dict(state)
+            self.unwrapped._elapsed_steps = elapsed
+
+    def drain_finished(self) -> list[dict]:
+        out, self.finished_episodes = self.finished_episodes, []
+        return out
+
+    def close(self) -> None:
+        self.env.close()

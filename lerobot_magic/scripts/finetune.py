@@ -1,0 +1,27 @@
+"""`magic-finetune`: the MAGIC game online, from an offline checkpoint or from scratch.
+
+    magic-finetune --policy.path=outputs/demo/train/checkpoints/last/pretrained_model \\
+        --env.task=PickCube-v1 --preset=A0 --env_steps=20000 --output_dir=outputs/finetune_a0
+    magic-finetune ... --resume=true            # continue output_dir from checkpoints/last
+"""
+
+from __future__ import annotations
+
+import json
+
+import draccus
+
+from lerobot_magic.game.config import GameConfig
+
+
+def main() -> None:
+    cfg = draccus.parse(GameConfig)
+    from lerobot_magic.game.loop import run_game
+
+    summary = run_game(cfg)
+    print(json.dumps({k: summary[k] for k in ("preset", "task", "env_steps", "success_before", "success_after",
+                                               "beta", "checkpoint")}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,213 @@
+"""The game's parts on their own: schedules, presets, replay, segment env, gates, Teacher negatives, Hub card."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_magic.game.config import GameConfig
+from lerobot_magic.game.interventions import QueryCounter, QueryGate
+from lerobot_magic.game.presets import PRESETS, get_preset
+from lerobot_magic.game.replay import SegmentReplay, demo_transitions, discounted_sum
+from lerobot_magic.game.schedules import RobbinsMonro, check_two_timescales, step_size_ratio
+
+OBS_KEYS = ["observation.state", "observation.tcp_pose", "observation.environment_state"]
+
+
+# ---------------------------------------------------------------------------- schedules (Proposition 1)
+def test_default_schedules_make_the_teacher_the_fast_player():
+    cfg = GameConfig()
+    learner, teacher = RobbinsMonro(cfg.learner_kappa, cfg.schedule_n0), RobbinsMonro(cfg.teacher_kappa, cfg.schedule_n0)
+    check_two_timescales(learner, teacher)
+    ratios = [step_size_ratio(learner, teacher, cfg.learner_lr, cfg.teacher_lr, n) for n in (0, 10**4, 10**6, 10**9)]
+    assert ratios[0] == pytest.approx(cfg.learner_lr / cfg.teacher_lr)
+    assert all(a > b for a, b in zip(ratios, ratios[1:]))  # strictly decreasing ...
+    assert ratios[-1] < 0.05 * ratios[0]  # ... towards 0, as a power law of exponent kappa_T - kappa_L
+    slope = np.log(ratios[-1] / ratios[-2]) / np.log((1 + 10**9 / cfg.schedule_n0) / (1 + 10**6 / cfg.schedule_n0))
+    assert slope == pytest.approx(cfg.teacher_kappa - cfg.learner_kappa, abs=1e-3)
+    # Robbins-Monro: the mass of alpha_n over each block [N, 2N) grows with N (sum diverges), while
+    # that of alpha_n^2 shrinks (sum converges). Blocks are integrated numerically: f is smooth.
+    def block(f, N):
+        n = np.linspace(N, 2 * N, 10_001)
+        return np.trapezoid(f(n), n)
+
+    for schedule in (learner, teacher):
+        f = lambda n, s=schedule: (1.0 + n / s.n_0) ** -s.kappa  # noqa: E731
+        masses = [block(f, N) for N in (10**6, 10**8, 10**10)]
+        squares = [block(lambda n: f(n) ** 2, N) for N in (10**6, 10**8, 10**10)]
+        assert masses[0] < masses[1] < masses[2]
+        assert squares[0] > squares[1] > squares[2]
+
+
+def test_schedules_refuse_what_breaks_proposition_1():
+    with pytest.raises(ValueError, match="kappa"):
+        RobbinsMonro(0.5)
+    with pytest.raises(ValueError, match="learner_kappa > teacher_kappa"):
+        check_two_timescales(RobbinsMonro(0.6), RobbinsMonro(0.9))
+
+
+def test_scheduler_follows_the_factor():
+    opt = torch.optim.SGD([torch.nn.Parameter(torch.zeros(1))], lr=1.0)
+    schedule = RobbinsMonro(0.9, n_0=10)
+    sched = schedule.scheduler(opt)
+    for _ in range(30):
+        opt.step()
+        sched.step()
+    assert opt.param_groups[0]["lr"] == pytest.approx(schedule.factor(30))
+
+
+# ---------------------------------------------------------------------------- presets are data
+def test_presets_name_only_real_fields():
+    import lerobot_policy_magic  # noqa: F401
+    from lerobot_policy_magic import MagicConfig
+
+    policy_fields = {f.name for f in dataclasses.fields(MagicConfig)}
+    game_fields = {f.name for f in dataclasses.fields(GameConfig)}
+    assert list(PRESETS) == ["A0", "A1", "A2", "A3", "A4", "A5", "A6", "A7", "A9", "A10"]
+    for name, preset in PRESETS.items():
+        assert set(preset.policy) <= policy_fields, name
+        assert set(preset.game) <= game_fields, name
+    assert PRESETS["A4"].game["teacher"] == "oracle" and PRESETS["A9"].game["queries"] == "dagger"
+    with pytest.raises(ValueError, match="unknown preset 'A8'"):
+        get_preset("A8")
+
+
+def test_no_preset_names_in_the_loop_code():
+    from pathlib import Path
+
+    import lerobot_magic.game as game
+
+    for path in Path(game.__file__).parent.glob("*.py"):
+        if path.name in ("presets.py", "config.py", "hub.py"):
+            continue
+        text = path.read_text()
+        assert not any(f'"{name}"' in text for name in PRESETS), f"{path.name} branches on a preset name"
+
+
+# ---------------------------------------------------------------------------- replay
+def test_ring_buffer_keeps_the_newest_and_round_trips():
+    buf = SegmentReplay(5)
+    buf.add({"x": torch.arange(3.0)[:, None], "flag": torch.tensor([True, False, True])})
+    buf.add({"x": torch.arange(3.0, 7.0)[:, None], "flag": torch.tensor([False, False, True, True])})
+    assert len(buf) == 5
+    assert sorted(buf.storage["x"].squeeze(-1).tolist()) == [2.0, 3.0, 4.0, 5.0, 6.0]
+    clone = SegmentReplay(1)
+    clone.load_state_dict(buf.state_dict())
+    assert torch.equal(clone.storage["x"], buf.storage["x"]) and clone.cursor == buf.cursor
+    assert sorted(buf.storage["x"][buf.where("flag")].squeeze(-1).tolist()) == [2.0, 5.0, 6.0]
+    with pytest.raises(KeyError, match="differ"):
+        buf.add({"x": torch.zeros(1, 1)})
+
+
+def test_demo_transitions_end_episodes_as_the_data_says(state_dataset_root):
+    rows = demo_transitions(state_dataset_root, "local/pickcube_state", horizon=16, time_shift=8, gamma=0.9,
+                            position_scale=0.1, obs_keys=OBS_KEYS)
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    table = LeRobotDataset("local/pickcube_state", root=state_dataset_root).hf_dataset.with_format("torch")[:]
+    episode = table["episode_index"]
+    last = int(torch.nonzero(episode == 0).max())
+    length = last + 1
+    # A segment that fits stays open; the one that reaches the end terminates (demos end on success).
+    assert rows["num_steps"][0] == 16 and not rows["terminated"][0]
+    assert rows["num_steps"][last - 3] == 4 and rows["terminated"][last - 3] and not rows["truncated"][last - 3]
+    assert torch.equal(rows["next_obs/observation.state"][last - 3], table["observation.state"][last])
+    assert torch.equal(rows["next_obs/observation.state"][0], table["observation.state"][16])
+    # Rewards: the discounted sum of this episode's successes, nothing from the next episode.
+    r = table["next.reward"][: length].float()
+    assert rows["reward"][last - 3] == pytest.approx(float((r[last - 3:] * 0.9 ** torch.arange(4.0)).sum()))
+    # The time-shifted segment is this one 8 steps later; demos are their own expert reference.
+    assert torch.allclose(rows["tau_shifted"][0, :8, 3:], rows["tau"][0, 8:, 3:], atol=1e-6)
+    assert torch.equal(rows["tau_expert"], rows["tau"]) and bool(rows["expert"].all()) and not rows["intervention"].any()
+    assert torch.allclose(rows["subgoal"], rows["tau"][:, -1])
+
+
+def test_discounted_sum_stops_at_the_episode_end():
+    rewards = torch.ones(2, 4)
+    assert discounted_sum(rewards, torch.tensor([4, 2]), 0.5).tolist() == [1.875, 1.5]
+
+
+def test_demo_transitions_name_a_missing_key(state_dataset_root):
+    with pytest.raises(KeyError, match="observation.images.base_camera"):
+        demo_transitions(state_dataset_root, "local/pickcube_state", 16, 8, 0.99, 0.1,
+                         OBS_KEYS + ["observation.images.base_camera"])
+
+
+# ---------------------------------------------------------------------------- expert queries
+def test_budget_grants_queries_in_order_then_stops():
+    counter = QueryCounter(budget=3)
+    gate = QueryGate("random", counter, np.random.default_rng(0), probability=1.0)
+    assert gate.takeover(2).tolist() == [True, True]
+    assert gate.takeover(2).tolist() == [True, False]
+    assert gate.takeover(2).tolist() == [False, False]
+    assert counter.used == counter.takeovers == 3
+
+
+def test_thrifty_takes_over_novel_or_risky_states():
+    counter = QueryCounter(budget=-1)
+    gate = QueryGate("thrifty", counter, np.random.default_rng(0), novelty_threshold=0.5, risk_threshold=0.5)
+    granted = gate.takeover(4, novelty=torch.tensor([0.9, 0.1, 0.1, 0.9]), success=torch.tensor([0.9, 0.2, 0.9, 0.1]))
+    assert granted.tolist() == [True, True, False, True]
+    assert (counter.novel, counter.risky) == (2, 1)
+    assert QueryGate("dagger", QueryCounter(2), np.random.default_rng(0)).label(3).tolist() == [True, True, False]
+
+
+# ---------------------------------------------------------------------------- the Teacher's side of the game
+def test_learner_segments_join_the_negatives():
+    from lerobot_magic.teacher.reward_field import Teacher, TeacherWeights
+
+    torch.manual_seed(0)
+    teacher = Teacher(8, 4, 32, 16, 0.1, TeacherWeights())
+    s, tau = torch.randn(6, 16), torch.randn(6, 4, 10)
+    _, info = teacher.loss_from_features(s, tau, tau.roll(1, 1), extra_negatives=torch.randn(6, 1, 4, 10))
+    assert "teacher/ebm_margin_learner".split("/")[1] in info
+    with pytest.raises(ValueError, match="not both 0"):
+        Teacher(8, 4, 32, 16, 0.1, TeacherWeights(lambda_ebm=0.0, lambda_fm=0.0))
+    fm_only = Teacher(8, 4, 32, 16, 0.1, TeacherWeights(lambda_ebm=0.0))
+    _, info = fm_only.loss_from_features(s, tau, tau.roll(1, 1))
+    assert "fm_loss" in info and "infonce_loss" not in info  # an unused head is not trained
+
+
+def test_oracle_reward_is_best_at_the_expert_segment():
+    from lerobot_magic.teacher.oracle import oracle_direction, oracle_reward
+
+    expert = torch.randn(3, 16, 10)
+    assert torch.allclose(oracle_reward(expert, expert, 5.0), torch.zeros(3))
+    other = expert + 0.3
+    assert bool((oracle_reward(other, expert, 5.0) < 0).all())
+    assert torch.allclose(other + oracle_direction(other, expert), expert)
+    assert float(oracle_reward(expert + 100, expert, 5.0).min()) == -5.0
+
+
+# ---------------------------------------------------------------------------- config errors
+@pytest.mark.parametrize("field, value, message", [
+    ("teacher", "human", "--teacher"), ("demo_fraction", 1.5, "--demo_fraction"), ("alpha", 0.0, "--alpha"),
+    ("rerun", "web", "--rerun"),
+])
+def test_config_errors_name_the_flag(field, value, message):
+    cfg = dataclasses.replace(GameConfig(), **{field: value})
+    with pytest.raises(ValueError, match=message):
+        cfg.validate()
+
+
+def test_model_card_states_how_the_policy_was_made(tmp_path, monkeypatch):
+    from huggingface_hub import HfApi, RepoCard
+
+    from lerobot_magic.game import hub
+
+    summary = {"preset": "A0", "description": "full MAGIC", "task": "PickCube-v1", "env_steps": 1234,
+               "learner_updates": 150, "eval_episodes": 10,
+               "success_before": {"success_once": 0.1, "success_at_end": 0.0},
+               "success_after": {"success_once": 0.3, "success_at_end": 0.2},
+               "beta": {"mean": 0.42, "std": 0.1, "last": 0.5}, "queries": {"used": 0}}
+    calls = []
+    monkeypatch.setattr(RepoCard, "validate", lambda self, repo_type=None: calls.append("validate"))
+    monkeypatch.setattr(HfApi, "create_repo", lambda self, repo_id, **kw: calls.append(("create", repo_id)))
+    monkeypatch.setattr(HfApi, "upload_folder", lambda self, repo_id, folder_path, **kw: calls.append(("upload", repo_id, folder_path)) or "url")
+    (tmp_path / "model.safetensors").write_bytes(b"")
+    hub.push_policy(tmp_path, "me/magic-pickcube", summary)
+    card = (tmp_path / "README.md").read_text()
+    for text in ("A0", "PickCube-v1", "1234", "30% / 20%", "10% / 0%", "0.420", "library_name: lerobot"):
+        assert text in card, text
+    assert calls == ["validate", ("create", "me/magic-pickcube"), ("upload", "me/magic-pickcube", str(tmp_path))]

@@ -1,0 +1,151 @@
+"""The game in real ManiSkill (PickCube-v1, CPU): every preset, beta_t in rerun, NaN stops, the segment env."""
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from game_helpers import tiny_game
+from lerobot_magic.game.checkpoint import PRETRAINED, last_checkpoint, load_game_state
+from lerobot_magic.game.loop import Game
+from lerobot_magic.game.players import NonFiniteError
+from lerobot_magic.game.segment_env import SegmentEnv
+
+
+def load_policy(checkpoint: Path):
+    import lerobot_policy_magic  # noqa: F401
+    from lerobot_policy_magic import MagicPolicy
+
+    return MagicPolicy.from_pretrained(checkpoint / PRETRAINED)
+
+
+def metric_rows(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+
+
+@pytest.mark.parametrize("preset", ["A0", "A1", "A2", "A3", "A4", "A5", "A6", "A7", "A9", "A10"])
+def test_every_preset_plays_and_logs(tmp_path, preset):
+    game = Game(tiny_game(tmp_path, preset=preset))
+    demo_rows = len(game.expert_buffer)
+    summary = game.run()
+    rows = metric_rows(tmp_path)
+    assert summary["env_steps"] == 160 and summary["learner_updates"] > 0 and len(rows) >= 2
+    assert summary["episodes"] >= 2  # 48-step episodes: the game resets in between
+    betas = [r["coupling/beta_mean"] for r in rows]
+    assert all(0.0 <= b <= 1.0 for b in betas)
+    assert set(json.loads((tmp_path / "summary.json").read_text())) >= {"success_before", "success_after", "beta"}
+    assert (tmp_path / "game_curves.png").stat().st_size > 10_000
+    policy = load_policy(last_checkpoint(tmp_path))  # the final checkpoint is a LeRobot policy
+    last = rows[-1]
+    after_warmup = [r for r in rows if r["update"] > 4]
+    online_interventions = int(game.online.storage["intervention"][: len(game.online)].sum())
+    added = len(game.expert_buffer) - demo_rows
+    if preset in ("A0", "A2", "A3", "A5", "A6", "A7"):
+        assert policy.config.coupling == {"A5": "threshold", "A6": "advantage"}.get(preset, "agreement")
+    if preset in ("A0", "A2", "A5", "A6", "A7"):
+        assert "teacher/ebm_margin_learner" in last  # the Learner's own segments are negatives
+    if preset == "A0":
+        assert betas[0] == 0.5 and any(b != 0.5 for b in betas[1:])  # warm-up beta_0, then the coupling
+    if preset in ("A1", "A9", "A10"):
+        assert all(b == 0.0 for b in betas) and last["teacher/reward_mean"] == 0.0
+        assert not any(k.startswith("teacher/infonce") for k in last)  # no Teacher updates
+    if preset == "A2":
+        assert "teacher/fm_loss" not in last and "teacher/infonce_loss" in last
+    if preset == "A3":
+        assert "teacher/infonce_loss" not in last and "teacher/fm_loss" in last
+    if preset == "A4":
+        assert all(r["teacher/reward_mean"] <= 0 for r in rows)  # -distance to the expert's segment
+        tau, tau_expert = game.online.storage["tau"][: len(game.online)], game.online.storage["tau_expert"][: len(game.online)]
+        assert not torch.allclose(tau, tau_expert)  # the expert's lookahead, not the Learner's own segment
+    if preset == "A5":
+        assert all(abs(b * 16 - round(b * 16)) < 1e-6 for b in (r["coupling/beta_mean"] for r in after_warmup))
+    if preset == "A6":
+        assert all(0.0 < r["coupling/beta_mean"] < 1.0 for r in after_warmup)
+    if preset == "A7":
+        assert "teacher/ebm_margin_shuffle0" in last and "teacher/ebm_margin_reversed" not in last
+    if preset == "A9":
+        assert summary["queries"]["labels"] == 6 == added  # every visited state labelled until the budget
+        assert online_interventions == 0  # the Learner kept executing
+    if preset == "A10":
+        takeovers = summary["queries"]["takeovers"]
+        assert 0 < takeovers <= 6 and online_interventions == takeovers == added
+        assert summary["queries"]["novel"] + summary["queries"]["risky"] == takeovers
+    if preset not in ("A9", "A10"):
+        assert added == 0 and summary["queries"]["used"] == 0
+
+
+def rerun_scalars(rrd: Path, entity: str) -> dict[int, float]:
+    """env_step -> value of a scalar entity, read back with the rerun CLI."""
+    text = subprocess.run([str(Path(sys.executable).with_name("rerun")), "rrd", "print", "-vvv", str(rrd)],
+                          capture_output=True, text=True, check=True).stdout
+    values = {}
+    for chunk in text.split("Chunk(")[1:]:
+        if f"- {entity} -" not in chunk.splitlines()[0]:
+            continue
+        for step, value in re.findall(r"┆ (\d+)\s+┆ [^┆]+┆ \[([-+0-9.e]+)\]", chunk):
+            values[int(step)] = float(value)
+    return values
+
+
+def test_beta_reaches_rerun_on_the_env_step_timeline(tmp_path):
+    summary = Game(tiny_game(tmp_path, preset="A0", rerun="save", warmup_steps=2)).run()
+    rrd = Path(summary["rerun"])
+    assert rrd == tmp_path / "game.rrd" and rrd.stat().st_size > 0
+    beta = rerun_scalars(rrd, "/coupling/beta")
+    assert sorted(beta) == list(range(160))  # one value per env step
+    assert all(0.0 <= b <= 1.0 for b in beta.values())
+    assert beta[0] == 0.5  # warm-up
+    assert len({round(b, 6) for b in beta.values()}) > 2  # then per-state values
+    success = rerun_scalars(rrd, "/env/success")
+    assert sorted(success) == list(range(160))
+    for entity in ("/teacher/R_T", "/critic/Q_task", "/critic/Q_shaped"):
+        assert len(rerun_scalars(rrd, entity)) == 160, entity
+
+
+def test_non_finite_reward_stops_the_run_and_keeps_the_last_checkpoint(tmp_path, monkeypatch):
+    calls = {"n": 0}
+    original = SegmentEnv.run_segment
+
+    def corrupted(self, *args, **kwargs):
+        result = original(self, *args, **kwargs)
+        calls["n"] += 1
+        if calls["n"] == 5:
+            result.rewards[0, 3] = np.nan
+        return result
+
+    monkeypatch.setattr(SegmentEnv, "run_segment", corrupted)
+    with pytest.raises(NonFiniteError, match="non-finite reward .* at env step 64"):
+        Game(tiny_game(tmp_path, save_freq=32)).run()
+    checkpoint = last_checkpoint(tmp_path)
+    assert checkpoint.name == "000000064"  # saved after the 4th segment; the 5th brought the NaN
+    assert load_game_state(checkpoint)["state"]["env_step"] == 64
+    load_policy(checkpoint)
+    assert not list((tmp_path / "checkpoints").glob(".tmp-*"))
+
+
+def test_expert_lookahead_is_undone_and_takeover_is_the_expert():
+    env = SegmentEnv("PickCube-v1", horizon=16, seed=5, with_expert=True)
+    try:
+        obs = env.reset()
+        before = {k: v.copy() for k, v in obs.items()}
+        lookahead = env.expert_lookahead()
+        assert lookahead.num_steps[0] == 16 and lookahead.took_over[0]
+        restored = env.adapter(env.unwrapped.get_obs())
+        for key in before:
+            np.testing.assert_allclose(restored[key], before[key], atol=1e-6, err_msg=key)
+        assert int(env.unwrapped.elapsed_steps[0]) == 0
+        hold = np.repeat(obs["observation.tcp_pose"][:, None, :7], 16, 1)  # a Learner segment that would not move
+        taken = env.run_segment(hold, takeover=np.array([True]))
+        assert taken.took_over[0]
+        moved = np.linalg.norm(taken.actions[0, -1, :3] - obs["observation.tcp_pose"][0, :3])
+        assert moved > 0.02  # the expert moved towards the cube instead
+        short = env.run_segment(hold, max_steps=5)
+        assert short.num_steps[0] == 5 and not short.done[0]
+        assert env.episode_steps[0] == 21
+    finally:
+        env.close()
