@@ -11,10 +11,10 @@ TINY_GAME = dict(env_steps=160, learning_starts=32, batch_size=16, teacher_batch
 EPISODE_STEPS = 48  # short episodes: several resets inside a 160-step game
 
 
-def tiny_game(output_dir: Path, **overrides) -> GameConfig:
+def tiny_game(output_dir: Path, env: dict | None = None, **overrides) -> GameConfig:
     fields = {**TINY_GAME, **overrides}
-    return GameConfig(policy=PolicySource(**TINY_SOURCE), env=GameEnvConfig(max_episode_steps=EPISODE_STEPS),
-                      output_dir=output_dir, **fields)
+    return GameConfig(policy=PolicySource(**TINY_SOURCE),
+                      env=GameEnvConfig(max_episode_steps=EPISODE_STEPS, **(env or {})), output_dir=output_dir, **fields)
 
 
 def tiny_game_cli(output_dir: Path, **overrides) -> list[str]:

@@ -106,17 +106,18 @@ def test_demo_transitions_end_episodes_as_the_data_says(state_dataset_root):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     table = LeRobotDataset("local/pickcube_state", root=state_dataset_root).hf_dataset.with_format("torch")[:]
-    episode = table["episode_index"]
-    last = int(torch.nonzero(episode == 0).max())
-    length = last + 1
-    # A segment that fits stays open; the one that reaches the end terminates (demos end on success).
-    assert rows["num_steps"][0] == 16 and not rows["terminated"][0]
-    assert rows["num_steps"][last - 3] == 4 and rows["terminated"][last - 3] and not rows["truncated"][last - 3]
-    assert torch.equal(rows["next_obs/observation.state"][last - 3], table["observation.state"][last])
+    success = table["next.success"].reshape(-1).bool()
+    first = int(torch.nonzero(success & (table["episode_index"] == 0))[0])  # episode 0's first success frame
+    assert first > 20 and bool(success[first + 1])  # the demo goes on holding the success
+    # A segment before the success stays open; one that reaches it ends there, like the online episode.
+    assert rows["num_steps"][0] == 16 and not rows["terminated"][0] and rows["reward"][0] == 0
     assert torch.equal(rows["next_obs/observation.state"][0], table["observation.state"][16])
-    # Rewards: the discounted sum of this episode's successes, nothing from the next episode.
-    r = table["next.reward"][: length].float()
-    assert rows["reward"][last - 3] == pytest.approx(float((r[last - 3:] * 0.9 ** torch.arange(4.0)).sum()))
+    k = first - 3
+    assert rows["num_steps"][k] == 4 and rows["terminated"][k] and not rows["truncated"][k]
+    assert rows["reward"][k] == pytest.approx(0.9**3)
+    assert torch.equal(rows["next_obs/observation.state"][k], table["observation.state"][first + 1])
+    assert rows["num_steps"][first + 1] == 1 and rows["reward"][first + 1] == 1.0  # a successful state ends at once
+    assert not rows["truncated"].any()  # every shipped demo succeeds
     # The time-shifted segment is this one 8 steps later; demos are their own expert reference.
     assert torch.allclose(rows["tau_shifted"][0, :8, 3:], rows["tau"][0, 8:, 3:], atol=1e-6)
     assert torch.equal(rows["tau_expert"], rows["tau"]) and bool(rows["expert"].all()) and not rows["intervention"].any()

@@ -79,6 +79,16 @@ def test_every_preset_plays_and_logs(tmp_path, preset):
         assert added == 0 and summary["queries"]["used"] == 0
 
 
+def hold_segment(obs: dict) -> np.ndarray:
+    """(N, 16, 7) pd_ee_pose targets that keep the TCP where it is, gripper open: a Learner that does nothing."""
+    from lerobot_magic import se3
+
+    tcp = torch.from_numpy(obs["observation.tcp_pose"]).double()
+    euler = se3.matrix_to_euler_xyz(se3.quaternion_to_matrix(tcp[:, 3:]))
+    action = torch.cat([tcp[:, :3], euler, torch.ones(len(tcp), 1, dtype=tcp.dtype)], -1).float().numpy()
+    return np.repeat(action[:, None], 16, 1)
+
+
 def rerun_scalars(rrd: Path, entity: str) -> dict[int, float]:
     """env_step -> value of a scalar entity, read back with the rerun CLI."""
     text = subprocess.run([str(Path(sys.executable).with_name("rerun")), "rrd", "print", "-vvv", str(rrd)],
@@ -139,7 +149,7 @@ def test_expert_lookahead_is_undone_and_takeover_is_the_expert():
         for key in before:
             np.testing.assert_allclose(restored[key], before[key], atol=1e-6, err_msg=key)
         assert int(env.unwrapped.elapsed_steps[0]) == 0
-        hold = np.repeat(obs["observation.tcp_pose"][:, None, :7], 16, 1)  # a Learner segment that would not move
+        hold = hold_segment(obs)
         taken = env.run_segment(hold, takeover=np.array([True]))
         assert taken.took_over[0]
         moved = np.linalg.norm(taken.actions[0, -1, :3] - obs["observation.tcp_pose"][0, :3])
@@ -149,3 +159,26 @@ def test_expert_lookahead_is_undone_and_takeover_is_the_expert():
         assert env.episode_steps[0] == 21
     finally:
         env.close()
+
+
+def test_cpu_envs_across_worker_processes(tmp_path):
+    from lerobot_magic.game.vector_env import ProcessSegmentEnv
+
+    env = ProcessSegmentEnv(2, seed=20, task="PickCube-v1", horizon=16, with_expert=True)
+    try:
+        obs = env.reset()
+        assert obs["observation.state"].shape == (2, 18)
+        assert not np.allclose(obs["observation.environment_state"][0], obs["observation.environment_state"][1])
+        env.expert_lookahead()
+        np.testing.assert_array_equal(env.obs["observation.state"], obs["observation.state"])  # undone
+        hold = hold_segment(obs)
+        result = env.run_segment(hold, takeover=np.array([True, False]))
+        assert result.took_over.tolist() == [True, False] and result.num_steps.tolist() == [16, 16]
+        assert np.linalg.norm(result.actions[0, -1, :3] - hold[0, -1, :3]) > 0.02  # the expert moved
+        np.testing.assert_allclose(result.actions[1], hold[1], atol=1e-6)  # the Learner's targets ran
+        assert env.next_seeds == [22, 23]  # worker i draws seed + i, seed + i + 2, ...
+    finally:
+        env.close()
+    summary = Game(tiny_game(tmp_path, preset="A10", env_steps=96, learning_starts=32,
+                             env={"num_workers": 2})).run()
+    assert summary["env_steps"] == 96 and summary["segments"] >= 6 and summary["segments"] % 2 == 0  # 2 per decision

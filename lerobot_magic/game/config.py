@@ -34,6 +34,7 @@ class GameEnvConfig:
     obs_type: str = "state"  # "state" or "rgb"; must match the policy's input features
     reward: str = "sparse"  # R_env: "sparse" (success) or "normalized_dense" (ManiSkill's shaped reward)
     num_envs: int = 1  # sub-scenes of one env: 1 on physx_cpu, hundreds on physx_cuda
+    num_workers: int = 1  # physx_cpu only: envs in this many worker processes, stepped in parallel
     sim_backend: str = "cpu"  # "cpu" or "gpu"
     max_episode_steps: int | None = None  # default: the task's budget (envs/maniskill.py::TASKS)
 
@@ -60,7 +61,8 @@ class GameConfig:
     demo_fraction: float = 0.5  # share of each Learner batch drawn from D_E (the rest from the online buffer)
     learner_lr: float = 3e-4  # alpha^L_0
     learner_kappa: float = 0.9  # alpha^L_n = alpha^L_0 / (1 + n / schedule_n0)^learner_kappa
-    alpha: float = 1.0  # entropy temperature of the ISFM actor (> 0, Proposition 1)
+    alpha: float = 1.0  # entropy temperature of the ISFM actor (> 0, Proposition 1) ...
+    alpha_relative: bool = True  # ... in units of the batch's mean spread (std) of Q among a state's candidates
     actor_candidates: int = 4  # Brain samples per state weighed against the buffer's subgoal
     finetune_muscle: bool = True  # keep fitting the Muscle to D_E's segments while it executes
     warmup_steps: int = 200  # N_warm: Learner updates with beta = beta_0 before the coupling decides
@@ -124,4 +126,8 @@ class GameConfig:
         if self.push_to_hub and not self.hub_repo_id:
             raise ValueError("--push_to_hub=true needs --hub_repo_id=<user>/<name>")
         if self.env.sim_backend == "cpu" and self.env.num_envs != 1:
-            raise ValueError(f"physx_cpu runs one env per process; got --env.num_envs={self.env.num_envs}")
+            raise ValueError(f"physx_cpu runs one env per process; got --env.num_envs={self.env.num_envs} "
+                             "(use --env.num_workers for CPU parallelism)")
+        if self.env.num_workers < 1 or (self.env.num_workers > 1 and self.env.sim_backend != "cpu"):
+            raise ValueError(f"--env.num_workers must be >= 1, and > 1 only with --env.sim_backend=cpu; got "
+                             f"{self.env.num_workers} with {self.env.sim_backend!r}")

@@ -82,6 +82,18 @@ def policy_obs_keys(policy) -> list[str]:
     return keys
 
 
+def make_segment_env(cfg: GameConfig, horizon: int, seeds: list[int] | None, with_expert: bool):
+    """One batched SegmentEnv (GPU sub-scenes, or one CPU env), or CPU envs across worker processes."""
+    kwargs = dict(task=cfg.env.task, obs_mode=cfg.env.obs_type, num_envs=cfg.env.num_envs,
+                  sim_backend=cfg.env.sim_backend, reward_mode=cfg.env.reward,
+                  max_episode_steps=cfg.env.max_episode_steps, horizon=horizon, with_expert=with_expert)
+    if cfg.env.num_workers > 1:
+        from lerobot_magic.game.vector_env import ProcessSegmentEnv
+
+        return ProcessSegmentEnv(cfg.env.num_workers, seeds=seeds, seed=cfg.env_seed, **kwargs)
+    return SegmentEnv(**kwargs, seed=seeds[0] if seeds else cfg.env_seed)
+
+
 # ---------------------------------------------------------------------------- the run
 class Game:
     def __init__(self, cfg: GameConfig):
@@ -111,8 +123,8 @@ class Game:
         demos = demo_transitions(cfg.dataset_root, cfg.dataset_repo_id, c.horizon, c.time_shift, c.gamma,
                                  c.position_scale, self.obs_keys)
         num_demo_rows = len(demos["reward"])
-        self.expert_buffer = SegmentReplay(num_demo_rows + max(cfg.query_budget, 0) * cfg.env.num_envs
-                                           if cfg.query_budget >= 0 else num_demo_rows + cfg.replay_capacity)
+        self.expert_buffer = SegmentReplay(num_demo_rows + (cfg.query_budget if cfg.query_budget >= 0
+                                                            else cfg.replay_capacity))
         self.expert_buffer.add(demos)
         self.online = SegmentReplay(cfg.replay_capacity)
         self.rng = np.random.default_rng(cfg.seed)
@@ -121,15 +133,13 @@ class Game:
                               risk_threshold=cfg.thrifty_risk_threshold)
         self.sampler = torch.Generator().manual_seed(cfg.seed)
         self.state = {"env_step": 0, "segments": 0, "episodes": 0, "episode_successes": 0, "evals": [],
-                      "next_env_seed": cfg.env_seed, "elapsed_s": 0.0}
+                      "env_seeds": None, "elapsed_s": 0.0}
         self.metrics = MetricsLog(out, cfg.wandb, run_config=_jsonable(asdict(cfg)))
         if resume_from is not None:
             self._restore(resume_from)
         elif cfg.queries == "thrifty":
             self.gate.novelty_threshold = self._novelty_threshold()
-        self.env = SegmentEnv(cfg.env.task, cfg.env.obs_type, cfg.env.num_envs, cfg.env.sim_backend, cfg.env.reward,
-                              cfg.env.max_episode_steps, c.horizon, seed=self.state["next_env_seed"],
-                              with_expert=self.needs_expert)
+        self.env = make_segment_env(cfg, c.horizon, self.state["env_seeds"], self.needs_expert)
         # An .rrd cannot be appended to: a resumed run records into its own file.
         self.rerun = RerunLog(cfg.rerun, out, RRD_NAME if resume_from is None
                               else f"game_from_{self.state['env_step']:09d}.rrd")
@@ -153,7 +163,7 @@ class Game:
                 "numpy_rng": self.rng.bit_generator.state, "config": _jsonable(asdict(self.cfg))}
 
     def save(self) -> Path:
-        self.state["next_env_seed"] = self.env.next_seed  # a resumed run starts fresh episodes after these
+        self.state["env_seeds"] = self.env.next_seeds  # a resumed run starts fresh episodes after these
         return save_checkpoint(self.out, self.state["env_step"], self.policy, self.pre, self.post, self.game_state())
 
     def _restore(self, checkpoint: Path) -> None:

@@ -161,6 +161,7 @@ class Players:
         q_task, q_shaped = p.critic.q_task(s_c, g), p.critic.q_shaped(s_c, g)
         q_task_loss, q_shaped_loss = td_loss(q_task, target_task), td_loss(q_shaped, target_shaped)
 
+        ess = q_spread = float("nan")
         if cfg.actor == "critic":
             M = cfg.actor_candidates
             with torch.no_grad():
@@ -168,9 +169,16 @@ class Players:
                 candidates = torch.cat([g[:, None], samples], 1)  # (B, M + 1, 10)
                 s_rep = s_c[:, None].expand(B, M + 1, s_c.shape[-1]).reshape(B * (M + 1), -1)
                 q_cand = p.critic.q_shaped(s_rep, candidates.reshape(B * (M + 1), -1)).min(0).values.view(B, M + 1)
-                weights = importance_weights(q_cand, cfg.alpha)
+                # Temperature alpha in units of the batch's typical spread of Q among a state's candidates
+                # (DESIGN.md): still softmax(Q / alpha') with alpha' > 0, but meaningful whatever Q's scale.
+                q_scale = q_cand.std(1).mean().clamp_min(1e-6) if cfg.alpha_relative else 1.0
+                weights = importance_weights(q_cand, cfg.alpha * q_scale)
             brain_loss, _ = p.brain.loss(s.repeat_interleave(M + 1, 0), candidates.reshape(B * (M + 1), -1),
                                          weights.reshape(-1))
+            # Effective sample size of the weights per state, as a share of M + 1: 1 = uniform (plain
+            # self-imitation), 1 / (M + 1) = one candidate takes all (greedy).
+            ess = (weights.sum(1).pow(2) / weights.pow(2).sum(1)).mean().item() / (M + 1)
+            q_spread = (q_cand.max(1).values - q_cand.min(1).values).mean().item()
         else:  # behaviour cloning on the expert rows (demos, takeovers, labels)
             brain_loss = p.brain.loss(s[expert], g[expert])[0] if expert.any() else s.sum() * 0
         muscle_loss = s.sum() * 0
@@ -190,7 +198,7 @@ class Players:
         return {
             "critic/q_task_loss": q_task_loss.item(), "critic/q_shaped_loss": q_shaped_loss.item(),
             "critic/q_task_mean": q_task.mean().item(), "critic/q_shaped_mean": q_shaped.mean().item(),
-            "brain/loss": brain_loss.item(), "muscle/fm_loss": muscle_loss.item(),
+            "brain/loss": brain_loss.item(), "brain/weights_ess": ess, "brain/q_spread": q_spread, "muscle/fm_loss": muscle_loss.item(),
             "teacher/reward_mean": r_t.mean().item(), "learner/grad_norm": float(grad_norm),
             "learner/lr": self.learner_opt.param_groups[0]["lr"],
             **{f"coupling/{k}": v for k, v in coupling_info.items()},

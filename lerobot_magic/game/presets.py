@@ -17,33 +17,26 @@ class Preset:
     game: dict = field(default_factory=dict)  # GameConfig fields
 
 
+# What every Teacher-guided preset shares; each ablation changes one thing of it.
+MAGIC_POLICY = dict(coupling="agreement", lambda_ebm=1.0, lambda_fm=1.0, teacher_negatives="structured")
+MAGIC_GAME = dict(teacher="learned", actor="critic", queries="none")
+NO_TEACHER_POLICY = dict(coupling="none")
+
 PRESETS: dict[str, Preset] = {
-    "A0": Preset("full MAGIC: learned EBM+FM Teacher, gradient-agreement coupling",
-                 policy=dict(coupling="agreement", lambda_ebm=1.0, lambda_fm=1.0, teacher_negatives="structured"),
-                 game=dict(teacher="learned", actor="critic", queries="none")),
-    "A1": Preset("no Teacher: beta = 0, Q_shaped = Q_task",
-                 policy=dict(coupling="none"), game=dict(teacher="none", actor="critic", queries="none")),
-    "A2": Preset("EBM-only Teacher (direction = -grad_tau E)",
-                 policy=dict(coupling="agreement", lambda_ebm=1.0, lambda_fm=0.0, teacher_negatives="structured"),
-                 game=dict(teacher="learned", actor="critic", queries="none")),
-    "A3": Preset("FM-only Teacher",
-                 policy=dict(coupling="agreement", lambda_ebm=0.0, lambda_fm=1.0, teacher_negatives="structured"),
-                 game=dict(teacher="learned", actor="critic", queries="none")),
-    "A4": Preset("oracle Teacher: the scripted expert's own segment from each state",
-                 policy=dict(coupling="agreement"), game=dict(teacher="oracle", actor="critic", queries="none")),
-    "A5": Preset("threshold coupling beta = 1[R_T > c]",
-                 policy=dict(coupling="threshold", lambda_ebm=1.0, lambda_fm=1.0, teacher_negatives="structured"),
-                 game=dict(teacher="learned", actor="critic", queries="none")),
-    "A6": Preset("advantage coupling",
-                 policy=dict(coupling="advantage", lambda_ebm=1.0, lambda_fm=1.0, teacher_negatives="structured"),
-                 game=dict(teacher="learned", actor="critic", queries="none")),
-    "A7": Preset("naive InfoNCE negatives (in-batch shuffles)",
-                 policy=dict(coupling="agreement", lambda_ebm=1.0, lambda_fm=1.0, teacher_negatives="naive"),
-                 game=dict(teacher="learned", actor="critic", queries="none")),
+    "A0": Preset("full MAGIC: learned EBM+FM Teacher, gradient-agreement coupling", MAGIC_POLICY, MAGIC_GAME),
+    "A1": Preset("no Teacher: beta = 0, Q_shaped = Q_task", NO_TEACHER_POLICY, {**MAGIC_GAME, "teacher": "none"}),
+    "A2": Preset("EBM-only Teacher (direction = -grad_tau E)", {**MAGIC_POLICY, "lambda_fm": 0.0}, MAGIC_GAME),
+    "A3": Preset("FM-only Teacher", {**MAGIC_POLICY, "lambda_ebm": 0.0}, MAGIC_GAME),
+    "A4": Preset("oracle Teacher: the scripted expert's own segment from each state", MAGIC_POLICY,
+                 {**MAGIC_GAME, "teacher": "oracle"}),
+    "A5": Preset("threshold coupling beta = 1[R_T > c]", {**MAGIC_POLICY, "coupling": "threshold"}, MAGIC_GAME),
+    "A6": Preset("advantage coupling", {**MAGIC_POLICY, "coupling": "advantage"}, MAGIC_GAME),
+    "A7": Preset("naive InfoNCE negatives (in-batch shuffles)", {**MAGIC_POLICY, "teacher_negatives": "naive"},
+                 MAGIC_GAME),
     "A9": Preset("DAgger: the expert labels every state the Learner visits; behaviour cloning on D_E",
-                 policy=dict(coupling="none"), game=dict(teacher="none", actor="bc", queries="dagger")),
-    "A10": Preset("ThriftyDAgger: novelty- and risk-gated expert takeovers under a query budget",
-                  policy=dict(coupling="none"), game=dict(teacher="none", actor="bc", queries="thrifty")),
+                 NO_TEACHER_POLICY, dict(teacher="none", actor="bc", queries="dagger")),
+    "A10": Preset("ThriftyDAgger: novelty- and risk-gated expert takeovers under a query budget; BC on D_E",
+                  NO_TEACHER_POLICY, dict(teacher="none", actor="bc", queries="thrifty")),
 }
 
 

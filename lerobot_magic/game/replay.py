@@ -6,6 +6,7 @@ A transition is one decision of the Brain and the segment that followed it:
                      and the subgoal g the critics score (the Brain's own g, or the segment's last pose)
     tau_shifted      the segment `time_shift` steps later (the Teacher's time-shifted negative)
     reward           sum_k gamma^k r_k over the executed steps; num_steps of them (< H if the episode ended)
+                     R_env sparse: 1 on the step that reaches success, which ends the episode
     terminated       the episode ended by success/failure inside the segment: no bootstrap
     truncated        the step budget ran out inside the segment: bootstrap (stored apart from terminated)
     next_obs/<key>   observation after the segment (the terminal one when the episode ended)
@@ -132,43 +133,53 @@ def demo_transitions(root: str | Path, repo_id: str, horizon: int, time_shift: i
                      position_scale: float, obs_keys: list[str]) -> dict[str, Tensor]:
     """Every frame of a LeRobotDataset of demos as the start of a segment transition.
 
-    Indices past an episode's end are clamped to its last frame, as LeRobot pads its delta
-    timestamps; an episode that ends inside a segment ends it: terminated if its last frame is a
-    success (recorded demos end on success), truncated otherwise.
+    R_env is the online game's: 1 on the step that reaches success, which ends the episode
+    (`SegmentEnv` keeps ManiSkill's termination on success). A recorded demo goes on holding the
+    success for a few frames, and LeRobot datasets may reward every successful frame; so a row's
+    segment ends at the first successful frame in its window (reward gamma^k, terminated, k + 1
+    steps). Windows are clamped to the episode as LeRobot pads delta timestamps; an episode that
+    ends inside a window without success is truncated (kept failures).
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     dataset = LeRobotDataset(repo_id, root=root)
     columns = dataset.hf_dataset.with_format("torch")[:]
-    missing = [k for k in [*obs_keys, ACTION, REWARD, "episode_index"] if k not in columns]
+    missing = [k for k in [*obs_keys, ACTION, "episode_index"] if k not in columns]
+    if SUCCESS not in columns and REWARD not in columns:
+        missing.append(f"{SUCCESS} (or {REWARD})")
     if missing:
         raise KeyError(f"dataset {str(root)!r} lacks {missing}; it has {sorted(columns)}")
     episode = columns["episode_index"]
     n = len(episode)
-    starts = torch.zeros(n, dtype=torch.long)
     ends = torch.zeros(n, dtype=torch.long)
     for e in episode.unique():
         rows = torch.nonzero(episode == e).squeeze(-1)
-        starts[rows], ends[rows] = rows.min(), rows.max() + 1
+        ends[rows] = rows.max() + 1
     t = torch.arange(n)
     last = ends - 1
     window = lambda offset: torch.minimum(t[:, None] + offset + torch.arange(horizon)[None], last[:, None])  # noqa: E731
     actions = columns[ACTION].float()
-    rewards = columns[REWARD].float().reshape(n)
+    succeeded = (columns[SUCCESS] if SUCCESS in columns else columns[REWARD] > 0).reshape(n).bool()
     num_steps = torch.minimum(torch.full_like(t, horizon), ends - t)
-    ends_inside = t + horizon >= ends
-    success_at_end = columns[SUCCESS].reshape(n).bool()[last] if SUCCESS in columns else torch.ones(n, dtype=torch.bool)
-    next_index = torch.minimum(t + horizon, last)
-    obs = {k: columns[k] for k in obs_keys}
+    in_window = torch.arange(horizon)[None] < num_steps[:, None]
+    success_window = succeeded[window(0)] & in_window
+    reaches_success = success_window.any(1)
+    first_success = success_window.float().argmax(1)  # index of the first True (0 when none)
+    num_steps = torch.where(reaches_success, first_success + 1, num_steps)
+    rewards = torch.zeros(n, horizon)
+    rewards[reaches_success, first_success[reaches_success]] = 1.0
+    ends_inside = t + num_steps >= ends
+    next_index = torch.minimum(t + num_steps, last)
+    obs = {k: columns[k] if k.startswith(OBS_IMAGES_PREFIX) else columns[k].float() for k in obs_keys}
     return make_transitions(
-        obs={k: v.float() if not k.startswith(OBS_IMAGES_PREFIX) else v for k, v in obs.items()},
+        obs=obs,
         actions=actions[window(0)],
         subgoal=None,
-        rewards=rewards[window(0)],
+        rewards=rewards,
         num_steps=num_steps,
-        terminated=ends_inside & success_at_end,
-        truncated=ends_inside & ~success_at_end,
-        next_obs={k: (v.float() if not k.startswith(OBS_IMAGES_PREFIX) else v)[next_index] for k, v in obs.items()},
+        terminated=reaches_success,
+        truncated=ends_inside & ~reaches_success,
+        next_obs={k: v[next_index] for k, v in obs.items()},
         expert=torch.ones(n, dtype=torch.bool),
         intervention=torch.zeros(n, dtype=torch.bool),
         time_shift=time_shift, gamma=gamma, position_scale=position_scale,

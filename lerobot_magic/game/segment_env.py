@@ -43,7 +43,7 @@ class SegmentResult:
 class SegmentEnv:
     def __init__(self, task: str, obs_mode: str = "state", num_envs: int = 1, sim_backend: str = "cpu",
                  reward_mode: str = "sparse", max_episode_steps: int | None = None, horizon: int = 16,
-                 seed: int = 0, with_expert: bool = False):
+                 seed: int = 0, with_expert: bool = False, seed_stride: int = 1):
         if reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode must be one of {REWARD_MODES}; got {reward_mode!r}")
         self.task, self.num_envs, self.horizon = task, num_envs, horizon
@@ -53,7 +53,9 @@ class SegmentEnv:
         self.unwrapped = self.env.unwrapped
         self.adapter = ObservationAdapter(self.env, task, obs_mode)
         self.expert = make_expert(task) if with_expert else None
-        self.next_seed = seed  # episodes use consecutive seeds seed, seed + 1, ...
+        # Episodes draw seeds seed, seed + stride, ...: worker i of W processes uses seed + i and stride W,
+        # so no two episodes of a run share a seed.
+        self.next_seed, self.seed_stride = seed, seed_stride
         self.episode_seeds = np.zeros(num_envs, dtype=np.int64)
         self.episode_steps = np.zeros(num_envs, dtype=np.int64)
         self.success_once = np.zeros(num_envs, dtype=bool)
@@ -61,9 +63,17 @@ class SegmentEnv:
         self.finished_episodes: list[dict] = []  # {seed, success_once, length}, drained by the loop
 
     # ------------------------------------------------------------------ episodes
+    def _draw_seeds(self, n: int) -> list[int]:
+        seeds = [self.next_seed + j * self.seed_stride for j in range(n)]
+        self.next_seed += n * self.seed_stride
+        return seeds
+
+    @property
+    def next_seeds(self) -> list[int]:
+        return [self.next_seed]
+
     def reset(self) -> dict[str, np.ndarray]:
-        seeds = list(range(self.next_seed, self.next_seed + self.num_envs))
-        self.next_seed += self.num_envs
+        seeds = self._draw_seeds(self.num_envs)
         raw, _ = self.env.reset(seed=seeds if self.num_envs > 1 else seeds[0])
         self.episode_seeds[:] = seeds
         self.episode_steps[:] = 0
@@ -83,8 +93,7 @@ class SegmentEnv:
         if len(idx) == self.num_envs:
             self.reset()
             return
-        seeds = list(range(self.next_seed, self.next_seed + len(idx)))
-        self.next_seed += len(idx)
+        seeds = self._draw_seeds(len(idx))
         raw, _ = self.env.reset(seed=seeds, options={"env_idx": torch.as_tensor(idx, device=self.unwrapped.device)})
         fresh = self.adapter(raw)
         for key in self.obs:

@@ -39,7 +39,8 @@ class DemoConfig:
     seed: int = 1000
     policy_args: list[str] = field(default_factory=list)  # extra --policy.* flags for lerobot-train
     game_preset: str = "A0"
-    game_steps: int = 3000  # env steps of the online game (0: offline only)
+    game_steps: int = 10_000  # env steps of the online game (0: offline only); about 4 minutes on 2 cores
+    game_eval_freq: int = 2500  # env steps between evaluations during the game (the eval curve)
 
 
 def _lerobot_train() -> str:
@@ -168,7 +169,8 @@ def play_game(cfg: DemoConfig, checkpoint: Path) -> dict:
         policy=PolicySource(path=str(checkpoint)), env=GameEnvConfig(task=cfg.task),
         dataset_root=cfg.dataset_root, dataset_repo_id=cfg.dataset_repo_id, output_dir=cfg.output_dir / "game",
         preset=cfg.game_preset, seed=cfg.seed, env_steps=cfg.game_steps, eval_episodes=cfg.eval_episodes,
-        eval_seed=cfg.eval_seed, save_freq=cfg.game_steps, rerun="save"))
+        eval_seed=cfg.eval_seed, eval_freq=cfg.game_eval_freq, save_freq=cfg.game_steps, log_freq=cfg.log_freq,
+        rerun="save"))
     return {"success_before": game["success_before"], "success_after": game["success_after"],
             "game": {k: game[k] for k in ("preset", "env_steps", "learner_updates", "episodes", "beta",
                                           "checkpoint", "rerun", "wall_s")}}
