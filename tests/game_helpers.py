@@ -6,9 +6,9 @@ from lerobot_magic.game.config import GameConfig, GameEnvConfig, PolicySource
 
 TINY_SOURCE = dict(hidden_dim=32, feature_dim=16, teacher_state_dim=16, num_layers=2, brain_flow_steps=3,
                    muscle_flow_steps=3)
-TINY_GAME = dict(env_steps=160, learning_starts=32, batch_size=16, teacher_batch_size=8, eval_episodes=1,
+TINY_GAME = dict(env_steps=240, learning_starts=32, batch_size=16, teacher_batch_size=8, eval_episodes=1,
                  log_freq=4, save_freq=10_000, warmup_steps=4, rerun="off", progress=False, query_budget=6)
-EPISODE_STEPS = 48  # short episodes: several resets inside a 160-step game
+EPISODE_STEPS = 48  # short episodes: several resets inside a 240-step game
 
 
 def tiny_game(output_dir: Path, env: dict | None = None, **overrides) -> GameConfig:

@@ -72,7 +72,14 @@ def test_magic_finetune_continues_a_lerobot_train_checkpoint(trained_checkpoint,
     import lerobot_policy_magic  # noqa: F401
     from lerobot_policy_magic import MagicPolicy
 
-    tuned = MagicPolicy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
+    tuned_path = out / "checkpoints" / "last" / "pretrained_model"
+    tuned = MagicPolicy.from_pretrained(tuned_path)
+    from lerobot.policies.factory import make_pre_post_processors
+
+    pre, post = make_pre_post_processors(tuned.config, pretrained_path=str(tuned_path))  # what lerobot-eval loads
+    obs = pre({"observation.state": torch.zeros(18), "observation.environment_state": torch.zeros(10),
+               "observation.tcp_pose": torch.tensor([0.0, 0.0, 0.2, 0.0, 1.0, 0.0, 0.0])})
+    assert post(tuned.select_action(obs)).shape == (1, 7)
     start = MagicPolicy.from_pretrained(trained_checkpoint)
     assert tuned.config.hidden_dim == start.config.hidden_dim == 32  # the checkpoint's architecture
     assert tuned.config.warmup_steps == 4  # the game's warm-up, not the offline one

@@ -34,7 +34,7 @@ def test_every_preset_plays_and_logs(tmp_path, preset):
     demo_rows = len(game.expert_buffer)
     summary = game.run()
     rows = metric_rows(tmp_path)
-    assert summary["env_steps"] == 160 and summary["learner_updates"] > 0 and len(rows) >= 2
+    assert summary["env_steps"] == 240 and summary["learner_updates"] > 0 and len(rows) >= 2
     assert summary["episodes"] >= 2  # 48-step episodes: the game resets in between
     betas = [r["coupling/beta_mean"] for r in rows]
     assert all(0.0 <= b <= 1.0 for b in betas)
@@ -51,6 +51,8 @@ def test_every_preset_plays_and_logs(tmp_path, preset):
         assert "teacher/ebm_margin_learner" in last  # the Learner's own segments are negatives
     if preset == "A0":
         assert betas[0] == 0.5 and any(b != 0.5 for b in betas[1:])  # warm-up beta_0, then the coupling
+        ratios = [r["learner/lr"] / r["teacher/lr"] for r in rows]
+        assert all(a > b for a, b in zip(ratios, ratios[1:]))  # alpha^L_n / alpha^T_n falls as the game goes
     if preset in ("A1", "A9", "A10"):
         assert all(b == 0.0 for b in betas) and last["teacher/reward_mean"] == 0.0
         assert not any(k.startswith("teacher/infonce") for k in last)  # no Teacher updates
@@ -107,14 +109,14 @@ def test_beta_reaches_rerun_on_the_env_step_timeline(tmp_path):
     rrd = Path(summary["rerun"])
     assert rrd == tmp_path / "game.rrd" and rrd.stat().st_size > 0
     beta = rerun_scalars(rrd, "/coupling/beta")
-    assert sorted(beta) == list(range(160))  # one value per env step
+    assert sorted(beta) == list(range(240))  # one value per env step
     assert all(0.0 <= b <= 1.0 for b in beta.values())
     assert beta[0] == 0.5  # warm-up
     assert len({round(b, 6) for b in beta.values()}) > 2  # then per-state values
     success = rerun_scalars(rrd, "/env/success")
-    assert sorted(success) == list(range(160))
+    assert sorted(success) == list(range(240))
     for entity in ("/teacher/R_T", "/critic/Q_task", "/critic/Q_shaped"):
-        assert len(rerun_scalars(rrd, entity)) == 160, entity
+        assert len(rerun_scalars(rrd, entity)) == 240, entity
 
 
 def test_non_finite_reward_stops_the_run_and_keeps_the_last_checkpoint(tmp_path, monkeypatch):
@@ -182,3 +184,13 @@ def test_cpu_envs_across_worker_processes(tmp_path):
     summary = Game(tiny_game(tmp_path, preset="A10", env_steps=96, learning_starts=32,
                              env={"num_workers": 2})).run()
     assert summary["env_steps"] == 96 and summary["segments"] >= 6 and summary["segments"] % 2 == 0  # 2 per decision
+
+
+def test_metrics_reach_weights_and_biases_offline(tmp_path, monkeypatch):
+    """LeRobot's --wandb config drives the game's logger; offline mode writes the run next to the outputs."""
+    from lerobot.configs.default import WandBConfig
+
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    Game(tiny_game(tmp_path, env_steps=64, wandb=WandBConfig(enable=True, mode="offline", project="magic-test"))).run()
+    runs = list((tmp_path / "wandb").glob("offline-run-*"))
+    assert len(runs) == 1 and list(runs[0].glob("*.wandb"))
