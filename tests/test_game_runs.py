@@ -194,3 +194,16 @@ def test_metrics_reach_weights_and_biases_offline(tmp_path, monkeypatch):
     Game(tiny_game(tmp_path, env_steps=64, wandb=WandBConfig(enable=True, mode="offline", project="magic-test"))).run()
     runs = list((tmp_path / "wandb").glob("offline-run-*"))
     assert len(runs) == 1 and list(runs[0].glob("*.wandb"))
+
+
+def test_evaluations_share_their_noise_and_leave_training_rng_alone(tmp_path):
+    game = Game(tiny_game(tmp_path, eval_episodes=2))
+    try:
+        torch.manual_seed(5)
+        first = game.evaluate()
+        after_eval = torch.rand(3)
+        torch.manual_seed(5)
+        assert torch.equal(after_eval, torch.rand(3))  # evaluation forked the RNG
+        assert game.evaluate() == {**first}  # the same seeds and the same sampler noise: the same outcome
+    finally:
+        game.env.close()

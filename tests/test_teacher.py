@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from lerobot_magic.teacher.ebm import EnergyHead, infonce_loss
-from lerobot_magic.teacher.negatives import naive_negatives, reverse, se3_perturb, structured_negatives
+from lerobot_magic.teacher.negatives import naive_negatives, reverse, structured_negatives
 from lerobot_magic.teacher.reward_field import Teacher, TeacherWeights
 from lerobot_magic import se3
 

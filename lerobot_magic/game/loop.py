@@ -9,7 +9,6 @@ segment, then `updates_per_segment` Learner updates run, each followed by N_T Te
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -18,7 +17,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from lerobot_magic.envs.maniskill import OBS_ENV_STATE, OBS_IMAGES_PREFIX, OBS_STATE, OBS_TCP_POSE, ensure_vulkan_icd
+from lerobot_magic.envs.maniskill import OBS_ENV_STATE, OBS_STATE, OBS_TCP_POSE, ensure_vulkan_icd
 from lerobot_magic.game.checkpoint import (PRETRAINED, last_checkpoint, load_game_state, remove_partial,
                                            save_checkpoint, set_rng_state)
 from lerobot_magic.game.config import GameConfig
@@ -185,9 +184,13 @@ class Game:
         from lerobot_magic.evaluation import evaluate_policy
 
         cfg = self.cfg
-        result = evaluate_policy(self.policy, self.pre, self.post, task=cfg.env.task, n_episodes=cfg.eval_episodes,
-                                 seed=cfg.eval_seed, obs_mode=cfg.env.obs_type,
-                                 max_episode_steps=cfg.env.max_episode_steps, progress=cfg.progress)
+        # The same noise for every evaluation (common random numbers): before/after differences are the
+        # policy's, not the sampler's, and the training RNG stream is left untouched.
+        with torch.random.fork_rng():
+            torch.manual_seed(cfg.eval_seed)
+            result = evaluate_policy(self.policy, self.pre, self.post, task=cfg.env.task,
+                                     n_episodes=cfg.eval_episodes, seed=cfg.eval_seed, obs_mode=cfg.env.obs_type,
+                                     max_episode_steps=cfg.env.max_episode_steps, progress=cfg.progress)
         self.policy.train()
         entry = {"env_step": self.state["env_step"], "success_once": result.success_once,
                  "success_at_end": result.success_at_end, "n_episodes": result.n_episodes}
@@ -195,7 +198,7 @@ class Game:
         return entry
 
     # ------------------------------------------------------------------ one segment
-    def play_segment(self) -> dict:
+    def play_segment(self) -> None:
         cfg, env, c = self.cfg, self.env, self.policy.config
         obs = to_tensor_obs({k: env.obs[k] for k in self.obs_keys})
         for key, value in obs.items():
@@ -254,7 +257,6 @@ class Game:
         for episode in env.drain_finished():
             self.state["episodes"] += 1
             self.state["episode_successes"] += int(episode["success_once"])
-        return {"beta_segment": float(assessment["beta"].mean())}
 
     # ------------------------------------------------------------------ the loop
     def run(self) -> dict:
@@ -273,7 +275,7 @@ class Game:
         try:
             while self.state["env_step"] < cfg.env_steps:
                 before_step = self.state["env_step"]
-                seg = self.play_segment()
+                self.play_segment()
                 bar.update(self.state["env_step"] - before_step)
                 if self.state["env_step"] >= cfg.learning_starts and len(self.online) > 0:
                     for _ in range(cfg.updates_per_segment * self.env.num_envs):
