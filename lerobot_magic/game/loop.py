@@ -150,8 +150,9 @@ class Game:
 
     def _novelty_threshold(self) -> float:
         rows = self.expert_buffer.sample(min(512, len(self.expert_buffer)), self.sampler)
-        obs = {k[4:]: v for k, v in rows.items() if k.startswith("obs/")}
-        novelty = self.players.novelty(obs, self.cfg.thrifty_samples)
+        with torch.no_grad():
+            s = self.policy.encode(self.players.policy_obs(rows, "obs/"))
+        novelty = self.players.novelty(s, self.cfg.thrifty_samples)
         return float(torch.quantile(novelty, self.cfg.thrifty_novelty_quantile))
 
     # ------------------------------------------------------------------ checkpoints
@@ -214,8 +215,8 @@ class Game:
         if cfg.queries in ("random", "thrifty"):
             novelty = success = None
             if cfg.queries == "thrifty":
-                novelty = self.players.novelty(obs, cfg.thrifty_samples)
-                success = self.players.success_estimate(obs, decision.subgoal)
+                novelty = self.players.novelty(decision.features, cfg.thrifty_samples)
+                success = self.players.success_estimate(decision.features, decision.subgoal)
             takeover = self.gate.takeover(n, novelty, success)
 
         remaining = cfg.env_steps - self.state["env_step"]
@@ -243,15 +244,14 @@ class Game:
                 position_scale=c.position_scale, tau_expert=tau_expert)
             self.expert_buffer.add({k: v[labelled] for k, v in label_rows.items()})
 
-        assessment = self.players.assess(obs, decision, tau_exec.to(decision.tau.device),
-                                         None if tau_expert is None else tau_expert.to(decision.tau.device))
-        values = {"coupling/beta": assessment["beta"][0], "teacher/R_T": assessment["teacher_reward"][0],
-                  "critic/Q_task": assessment["q_task"][0], "critic/Q_shaped": assessment["q_shaped"][0]}
-        step0 = self.state["env_step"]
-        tcp0 = obs[OBS_TCP_POSE][0, :3].numpy()
-        self.rerun.segment(step0, int(result.num_steps[0]), {k: float(v) for k, v in values.items()},
-                           result.rewards[0], result.success[0], result.actions[0, :, :3], tcp0,
-                           bool(result.took_over[0]))
+        if self.rerun.enabled:  # beta_t at the decision costs a VJP through the Muscle: only when watched
+            assessment = self.players.assess(decision, tau_exec.to(decision.tau.device),
+                                             None if tau_expert is None else tau_expert.to(decision.tau.device))
+            values = {"coupling/beta": assessment["beta"][0], "teacher/R_T": assessment["teacher_reward"][0],
+                      "critic/Q_task": assessment["q_task"][0], "critic/Q_shaped": assessment["q_shaped"][0]}
+            self.rerun.segment(self.state["env_step"], int(result.num_steps[0]), {k: float(v) for k, v in values.items()},
+                               result.rewards[0], result.success[0], result.actions[0, :, :3],
+                               obs[OBS_TCP_POSE][0, :3].numpy(), bool(result.took_over[0]))
         self.state["env_step"] += int(result.num_steps.sum())
         self.state["segments"] += n
         for episode in env.drain_finished():

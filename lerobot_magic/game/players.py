@@ -48,6 +48,7 @@ class Decision:
     tau: Tensor  # (N, H, 10) the Muscle's segment
     actions: np.ndarray  # (N, H, 7) pd_ee_pose targets (gripper binarised as executed)
     features: Tensor  # (N, F) s_t
+    batch: dict[str, Tensor]  # the normalised observation it was made from
 
 
 class Players:
@@ -95,7 +96,7 @@ class Players:
         tcp = batch[OBS_TCP_POSE]
         tau = p.muscle.sample(s, g, tcp)
         actions = self.executable(tau, tcp)
-        return Decision(subgoal=g, tau=tau, actions=actions.cpu().numpy(), features=s)
+        return Decision(subgoal=g, tau=tau, actions=actions.cpu().numpy(), features=s, batch=batch)
 
     def teacher_reward(self, teacher_obs: Tensor, tau: Tensor, tau_expert: Tensor | None) -> Tensor:
         if self.cfg.teacher == "learned":
@@ -109,11 +110,10 @@ class Players:
             return lambda tau: oracle_direction(tau, tau_expert)
         return lambda tau: self.policy.teacher.direction(teacher_obs, tau)
 
-    def assess(self, obs: dict[str, Tensor], decision: Decision, tau_executed: Tensor,
-               tau_expert: Tensor | None) -> dict[str, Tensor]:
+    def assess(self, decision: Decision, tau_executed: Tensor, tau_expert: Tensor | None) -> dict[str, Tensor]:
         """beta_t, R_T, Q_task, Q_shaped at the decision (what rerun shows), per sub-env."""
         p = self.policy
-        batch = self.policy_obs(obs, "")
+        batch = decision.batch
         teacher_obs = p.teacher_obs_of(batch)
         s, g = decision.features, decision.subgoal
         with torch.no_grad():
@@ -125,16 +125,14 @@ class Players:
         return {"beta": beta, "teacher_reward": r_t, "q_task": q_task, "q_shaped": q_shaped}
 
     @torch.no_grad()
-    def novelty(self, obs: dict[str, Tensor], num_samples: int) -> Tensor:
+    def novelty(self, s: Tensor, num_samples: int) -> Tensor:
         """ThriftyDAgger's novelty, for a flow policy: the spread of the Brain's subgoals at s (mean std)."""
-        s = self.policy.encode(self.policy_obs(obs, ""))
         g = self.policy.brain.sample(s.repeat_interleave(num_samples, 0)).view(s.shape[0], num_samples, -1)
         return g.std(1).mean(-1)
 
     @torch.no_grad()
-    def success_estimate(self, obs: dict[str, Tensor], g: Tensor) -> Tensor:
+    def success_estimate(self, s: Tensor, g: Tensor) -> Tensor:
         """Q_task(s, g) clipped to [0, 1]: with the sparse success reward it estimates (discounted) success."""
-        s = self.policy.encode(self.policy_obs(obs, ""))
         return self.policy.critic.q_task(s, g).min(0).values.clamp(0.0, 1.0)
 
     # ------------------------------------------------------------------ Learner
