@@ -25,7 +25,7 @@ from lerobot_magic.game.config import GameConfig
 from lerobot_magic.game.schedules import RobbinsMonro, check_two_timescales
 from lerobot_magic.learner.brain import importance_weights
 from lerobot_magic.learner.critics import td_loss
-from lerobot_magic.segments import actions_to_segment, segment_to_actions, subgoal_of
+from lerobot_magic.segments import actions_to_segment, subgoal_of
 from lerobot_magic.teacher.oracle import oracle_direction, oracle_reward
 
 
@@ -81,10 +81,7 @@ class Players:
     def executable(self, tau: Tensor, tcp: Tensor) -> Tensor:
         """The segment as the robot executes it: 6-D rotations orthonormalised, gripper binarised.
         Teacher positives are executed segments, so its negatives must be too (no shortcut cues)."""
-        actions = segment_to_actions(tau, tcp, self.policy.config.position_scale)
-        if self.policy.config.binarize_gripper:
-            actions[..., 6] = torch.where(actions[..., 6] >= 0, 1.0, -1.0)
-        return actions
+        return self.policy.executed_actions(tau, tcp)
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()

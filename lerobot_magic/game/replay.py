@@ -26,6 +26,7 @@ import torch
 from torch import Tensor
 
 from lerobot_magic.envs.maniskill import ACTION, OBS_IMAGES_PREFIX, OBS_TCP_POSE
+from lerobot_magic.learner.critics import segment_return
 from lerobot_magic.segments import actions_to_segment, subgoal_of
 
 REWARD, SUCCESS, DONE = "next.reward", "next.success", "next.done"
@@ -82,10 +83,9 @@ class SegmentReplay:
 
 
 def discounted_sum(rewards: Tensor, num_steps: Tensor, gamma: float) -> Tensor:
-    """sum_{k < num_steps} gamma^k r_k for rewards (B, H)."""
-    k = torch.arange(rewards.shape[-1])
-    mask = (k[None] < num_steps[:, None]).to(rewards.dtype)
-    return (rewards * mask * gamma ** k.to(rewards.dtype)).sum(-1)
+    """sum_{k < num_steps} gamma^k r_k for rewards (B, H): the critics' segment return, padded after the end."""
+    after_end = torch.arange(rewards.shape[-1])[None] >= num_steps[:, None]
+    return segment_return(rewards, gamma, after_end)
 
 
 def shifted(actions: Tensor, shift: int) -> Tensor:

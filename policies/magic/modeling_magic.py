@@ -90,7 +90,11 @@ class MagicPolicy(PreTrainedPolicy):
         s = self.encode(batch)
         g = self.brain.sample(s)
         tau = self.muscle.sample(s, g, batch[OBS_TCP_POSE])
-        actions = segment_to_actions(tau, batch[OBS_TCP_POSE], self.config.position_scale)
+        return self.executed_actions(tau, batch[OBS_TCP_POSE])
+
+    def executed_actions(self, tau: Tensor, tcp_pose: Tensor) -> Tensor:
+        """Segment -> the pd_ee_pose targets the robot runs (gripper binarised when configured)."""
+        actions = segment_to_actions(tau, tcp_pose, self.config.position_scale)
         if self.config.binarize_gripper:
             actions[..., 6] = torch.where(actions[..., 6] >= 0, 1.0, -1.0)
         return actions
