@@ -52,25 +52,27 @@ class SegmentSampler:
     episode's end repeat its last action, as LeRobot pads delta-indexed frames."""
 
     def __init__(self, episodes, horizon: int, time_shift: int, position_scale: float, obs_stats=None):
-        from lerobot_policy_magic.modeling_magic import tcp_features
+        from lerobot_magic.envs.maniskill import TASKS
+        from lerobot_magic.observation import observation_features
 
         self.horizon, self.time_shift, self.scale = horizon, time_shift, position_scale
         span = time_shift + horizon
-        obs, tcp, actions = [], [], []
+        state, env, tcp, actions = [], [], [], []
         for ep in episodes:
             T = len(ep["action"])
             index = np.minimum(np.arange(T)[:, None] + np.arange(span)[None], T - 1)  # (T, span)
-            obs.append(np.concatenate([ep["state"], ep["env_state"]], axis=-1))
+            state.append(ep["state"][:, :9])  # qpos: the policy's default state_columns
+            env.append(ep["env_state"])
             tcp.append(ep["tcp_pose"])
             actions.append(ep["action"][index])
         self.tcp = torch.as_tensor(np.concatenate(tcp), dtype=torch.float32)
-        raw = torch.as_tensor(np.concatenate(obs), dtype=torch.float32)
-        self.stats = obs_stats or (raw.mean(0), raw.std(0).clamp_min(1e-3))  # MEAN_STD as the policy's
-        mean, std = self.stats
-        state_dim = episodes[0]["state"].shape[-1]
-        normalized = (raw - mean) / std
-        # Same layout as MagicPolicy.teacher_obs_of: state, TCP (xyz + 6-D, un-normalised), env state.
-        self.obs = torch.cat([normalized[:, :state_dim], tcp_features(self.tcp), normalized[:, state_dim:]], dim=-1)
+        raw = torch.as_tensor(np.concatenate(state), dtype=torch.float32)
+        # MEAN_STD on the state as the policy's processor; the TCP's mean is the workspace centre.
+        self.stats = obs_stats or (raw.mean(0), raw.std(0).clamp_min(1e-3), self.tcp[:, :3].mean(0))
+        mean, std, centre = self.stats
+        # Same representation as MagicPolicy.observation_features (lerobot_magic/observation.py).
+        self.obs = observation_features((raw - mean) / std, self.tcp, torch.as_tensor(np.concatenate(env)),
+                                        list(TASKS["PickCube-v1"].env_state), centre, position_scale)
         self.actions = torch.as_tensor(np.concatenate(actions), dtype=torch.float32)
 
     def __len__(self) -> int:

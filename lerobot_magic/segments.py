@@ -25,6 +25,18 @@ from lerobot_magic import se3
 POSE_DIM = 10  # xyz (3) + 6-D rotation (6) + gripper (1)
 SUBGOAL_DIM = POSE_DIM
 ACTION_DIM = 7  # pd_ee_pose: xyz (3) + Euler XYZ (3) + gripper (1)
+# Recorded and emitted actions keep roll in [ROLL_LOW, ROLL_LOW + 2 pi). A top-down grasp has roll near
+# +-pi, where atan2's branch (-pi, pi] makes the recorded roll jump between +pi and -pi from frame to
+# frame, so a mean/std normalised policy (ACT, Diffusion) averages the two to 0 and turns the gripper
+# over. Centred on pi the roll is continuous there; pd_ee_pose decodes the same rotation matrix.
+ROLL_LOW = 0.0
+
+
+def canonical_euler(actions: Tensor) -> Tensor:
+    """pd_ee_pose actions (..., 7) with roll wrapped into [ROLL_LOW, ROLL_LOW + 2 pi); nothing else changes."""
+    out = actions.clone()
+    out[..., 3] = torch.remainder(actions[..., 3] - ROLL_LOW, 2 * torch.pi) + ROLL_LOW
+    return out
 
 
 def actions_to_segment(actions: Tensor, tcp_pose: Tensor, position_scale: float) -> Tensor:
@@ -44,7 +56,7 @@ def segment_to_actions(tau: Tensor, tcp_pose: Tensor, position_scale: float) -> 
         raise ValueError(f"tau must have last dim {POSE_DIM}; got {tuple(tau.shape)}")
     pos = tcp_pose[:, None, :3] + tau[..., :3] * position_scale
     euler = se3.matrix_to_euler_xyz(se3.rotation_6d_to_matrix(tau[..., 3:9]))
-    return torch.cat([pos, euler, tau[..., 9:10].clamp(-1.0, 1.0)], dim=-1)
+    return canonical_euler(torch.cat([pos, euler, tau[..., 9:10].clamp(-1.0, 1.0)], dim=-1))
 
 
 def subgoal_of(tau: Tensor) -> Tensor:

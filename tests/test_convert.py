@@ -21,6 +21,7 @@ from lerobot_magic.data.convert_maniskill import ConversionError, convert_manisk
 from lerobot_magic.data.recorder import read_collection_info
 from lerobot_magic.envs.maniskill import ObservationAdapter, make_maniskill_env
 from lerobot_magic.experts.base import make_expert
+from lerobot_magic.segments import canonical_euler
 from lerobot_magic.scripts.convert import main as convert_main
 
 TASK = "PickCube-v1"
@@ -132,7 +133,9 @@ def test_converted_dataset_matches_magic_collect(recorded, converted):
             np.testing.assert_allclose(column, live[traj][key], atol=1e-6, err_msg=key)
         action = np.stack(table["action"][rows])
         assert action.dtype == np.float32
-        np.testing.assert_array_equal(action, actions[traj])
+        # the recorded command, with the roll on its continuous branch (segments.canonical_euler)
+        expected = canonical_euler(torch.as_tensor(actions[traj], dtype=torch.float32)).numpy()
+        np.testing.assert_array_equal(action, expected)
         np.testing.assert_array_equal(next_success[rows], success[traj])
         np.testing.assert_array_equal(reward[rows], success[traj].astype(np.float32))
         assert done[rows].tolist() == [False] * (len(rows) - 1) + [True]
@@ -178,7 +181,7 @@ def test_cli_rgb_all_episodes_float64_input(recorded, tmp_path, capsys):
     assert not np.asarray(table["next.success"]).any()
     action = np.stack(table["action"])
     assert action.dtype == np.float32
-    np.testing.assert_allclose(action, recorded_actions, atol=1e-6)
+    np.testing.assert_allclose(action, canonical_euler(torch.as_tensor(recorded_actions, dtype=torch.float32)).numpy(), atol=1e-6)
     np.testing.assert_allclose(np.stack(table["observation.state"]), live["traj_0"]["observation.state"], atol=1e-6)
     image = ds[0]["observation.images.base_camera"]
     assert image.shape == (3, 128, 128) and image.dtype == torch.float32 and image.std() > 0.01

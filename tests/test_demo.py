@@ -16,7 +16,7 @@ def test_training_log_is_parsed_and_plotted(tmp_path):
 
 
 def test_main_job_runs_offline_then_the_game(tmp_path):
-    """make demo's pipeline at toy size: lerobot-train, then an A0 game with evaluation before and after."""
+    """make demo's pipeline at toy size: magic-train, then an A0 game with evaluation before and after."""
     import json
 
     from conftest import STATE_DATASET, TINY_POLICY_CLI

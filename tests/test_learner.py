@@ -6,7 +6,7 @@ from lerobot_magic.learner.critics import DualCritic, segment_return, td_target
 from lerobot_magic.learner.eye import Eye
 from lerobot_magic.learner.muscle import Muscle
 from lerobot_magic.learner.vc1 import VC1, load_vc1_weights
-from lerobot_magic.segments import actions_to_segment, segment_to_actions
+from lerobot_magic.segments import canonical_euler, actions_to_segment, segment_to_actions
 
 TINY_VIT = dict(img_size=32, patch_size=16, embed_dim=32, depth=2, num_heads=2)
 
@@ -55,7 +55,8 @@ def test_segment_encoding_round_trips_actions():
     tcp = torch.cat([torch.rand(4, 3), torch.nn.functional.normalize(torch.randn(4, 4), dim=-1)], -1).double()
     tau = actions_to_segment(actions, tcp, position_scale=0.1)
     assert tau.shape == (4, 16, 10)
-    torch.testing.assert_close(segment_to_actions(tau, tcp, 0.1), actions)
+    # the exact inverse, up to the recorded roll's branch [0, 2 pi) (segments.canonical_euler)
+    torch.testing.assert_close(segment_to_actions(tau, tcp, 0.1), canonical_euler(actions))
     # relative positions: an action at the current TCP encodes to the origin
     at_tcp = actions.clone(); at_tcp[:, :, :3] = tcp[:, None, :3]
     assert actions_to_segment(at_tcp, tcp, 0.1)[..., :3].abs().max() < 1e-12

@@ -68,7 +68,7 @@ def test_select_action_runs_the_hierarchy_once_per_segment(state_dataset_root):
     policy.reset()
     with mock.patch.object(policy, "predict_action_chunk", wraps=policy.predict_action_chunk) as chunk:
         actions = [post(policy.select_action(obs)) for _ in range(20)]
-    assert chunk.call_count == 2  # 16 steps from the first segment, then a new one
+    assert chunk.call_count == 3  # n_action_steps = 8 of each 16-step segment, then re-planning
     assert actions[0].shape == (8, 7) and all(torch.isfinite(a).all() for a in actions)
     assert set(actions[0][:, 6].tolist()) <= {-1.0, 1.0}  # binarized gripper command
     full = policy.predict_action_chunk(obs)
@@ -146,6 +146,21 @@ def test_dataset_without_tcp_pose_is_rejected_by_name(tmp_path):
         make_policy(MagicConfig(**TINY_POLICY), ds_meta=meta)
 
 
+def test_joint_space_dataset_is_told_what_to_run(tmp_path):
+    """A LeRobot SO-101 recording: joint-position state and actions, no TCP pose."""
+    motors = [f"{m}.pos" for m in ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper")]
+    ds = LeRobotDataset.create("local/so101", fps=30, root=tmp_path / "so101", use_videos=False, robot_type="so101_follower",
+                               features={"observation.state": {"dtype": "float32", "shape": (6,), "names": motors},
+                                         "action": {"dtype": "float32", "shape": (6,), "names": motors}})
+    for _ in range(3):
+        ds.add_frame({"observation.state": torch.zeros(6).numpy(), "action": torch.zeros(6).numpy(), "task": "t"})
+    ds.save_episode()
+    ds.finalize()
+    meta = LeRobotDatasetMetadata("local/so101", root=tmp_path / "so101")
+    with pytest.raises(ValueError, match=r"joint-position actions .*SO-101.*lerobot-train --policy.type=act"):
+        make_policy(MagicConfig(**TINY_POLICY), ds_meta=meta)
+
+
 def test_wrong_action_space_is_rejected():
     cfg = MagicConfig(**TINY_POLICY)
     cfg.input_features = {"observation.state": PolicyFeature(FeatureType.STATE, (18,)),
@@ -155,3 +170,22 @@ def test_wrong_action_space_is_rejected():
         MagicPolicy(cfg)
     with pytest.raises(ValueError, match="coupling must be one of"):
         MagicConfig(coupling="trust-me")
+
+
+def test_cheaper_teacher_batch_and_vjp_unroll_are_opt_in(state_dataset_root):
+    """--policy.teacher_batch_size trains the Teacher on the batch's first rows; --policy.coupling_flow_steps
+    shortens the unroll the coupling's VJP differentiates. Defaults leave both as they were."""
+    policy, _, _, batch = _policy_and_batch(state_dataset_root, teacher_batch_size=4, coupling_flow_steps=1)
+    policy.num_updates.fill_(10)  # past the tiny warm-up: the coupling runs the VJP
+    with mock.patch.object(policy.teacher, "loss_from_features", wraps=policy.teacher.loss_from_features) as teacher_loss, \
+            mock.patch.object(policy.muscle, "pullback", wraps=policy.muscle.pullback) as pullback:
+        loss, info = policy.forward(batch)
+    assert torch.isfinite(loss) and 0.0 <= info["coupling/beta_mean"] <= 1.0
+    assert teacher_loss.call_args.args[1].shape[0] == 4  # 4 of the 8 rows
+    assert pullback.call_args.kwargs["num_steps"] == 1
+    defaults = MagicConfig()
+    assert defaults.teacher_batch_size is None and defaults.coupling_flow_steps is None
+    with pytest.raises(ValueError, match="teacher_batch_size must be >= 2"):
+        MagicConfig(teacher_batch_size=1)
+    with pytest.raises(ValueError, match="coupling_flow_steps must be >= 1"):
+        MagicConfig(coupling_flow_steps=0)

@@ -18,7 +18,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 
+from lerobot_magic.segments import ACTION_DIM, ROLL_LOW, canonical_euler
 from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_IMAGES_PREFIX, OBS_STATE, OBS_TCP_POSE, task_spec
 
 FPS = 20  # ManiSkill's control frequency for all nine tasks (sim 100 Hz, control 20 Hz)
@@ -90,7 +92,11 @@ class DemoRecorder:
         self.task_description = task_description
         self.fps = fps
         self.robot_type = robot_type
-        self.extra_info = extra_info or {}
+        self.extra_info = dict(extra_info or {})
+        # pd_ee_pose targets are recorded with the roll on [0, 2 pi) (segments.canonical_euler); say so
+        self.ee_pose_actions = tuple(features.get(ACTION, {}).get("shape", ())) == (ACTION_DIM,)
+        if self.ee_pose_actions:
+            self.extra_info.setdefault("action_roll_range", [ROLL_LOW, ROLL_LOW + 2 * float(np.pi)])
         self._tmp_root = self.root.parent / f".{self.root.name}.tmp-{os.getpid()}-{time.time_ns()}"
         self.dataset = None
         self.num_episodes = 0
@@ -117,6 +123,9 @@ class DemoRecorder:
         if missing:
             raise KeyError(f"episode lacks features {sorted(missing)}")
         length = len(frames[ACTION])
+        if self.ee_pose_actions:
+            # pd_ee_pose targets: roll on its continuous branch (segments.canonical_euler), same rotation
+            frames = {**frames, ACTION: canonical_euler(torch.as_tensor(np.asarray(frames[ACTION], dtype=np.float32))).numpy()}
         for t in range(length):
             frame = {key: np.asarray(frames[key][t], dtype=_numpy_dtype(spec)) for key, spec in self.features.items() if key != EPISODE_SEED}
             frame[EPISODE_SEED] = np.array([seed], dtype=np.int64)

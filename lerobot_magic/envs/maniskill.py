@@ -32,9 +32,10 @@ GRIPPER_OPEN, GRIPPER_CLOSED = 1.0, -1.0
 
 
 # Width of each kind of `extra` entry in observation.environment_state.
-ENV_STATE_KINDS = {"pose": 7, "position": 3, "vector": 3, "size": 3, "scalar": 1}
+ENV_STATE_KINDS = {"pose": 7, "cube_pose": 7, "position": 3, "vector": 3, "size": 3, "scalar": 1}
 _COMPONENTS = {
     "pose": ("x", "y", "z", "qw", "qx", "qy", "qz"),
+    "cube_pose": ("x", "y", "z", "qw", "qx", "qy", "qz"),
     "position": ("x", "y", "z"),
     "vector": ("x", "y", "z"),
     "size": ("x", "y", "z"),
@@ -50,7 +51,9 @@ class TaskSpec:
     difficulty: str  # the paper's Table 1 grouping: "easy", "medium", "hard"
     description: str  # natural-language task string stored in datasets and given to policies
     # `extra` observation entries that form observation.environment_state, with their kind:
-    # "pose" (7: xyz + wxyz, mapped to the base frame), "position" (3, mapped), "vector" (3, rotated),
+    # "pose" (7: xyz + wxyz, mapped to the base frame), "cube_pose" (a pose of an object that looks the
+    # same every 90 degrees: lerobot_magic/observation.py reads it modulo that symmetry),
+    # "position" (3, mapped), "vector" (3, rotated),
     # "size" (3, frame-free half sizes) and "scalar" (1, frame-free, e.g. a hole radius).
     env_state: tuple[tuple[str, str], ...]
     # Step budget for collection and evaluation. ManiSkill's defaults (50 for the easy and medium
@@ -80,19 +83,19 @@ TASKS: dict[str, TaskSpec] = {
     for spec in (
         TaskSpec(
             "PickCube-v1", "easy", "Pick up the red cube and move it to the green goal position.",
-            (("obj_pose", "pose"), ("goal_pos", "position")), max_episode_steps=100,
+            (("obj_pose", "cube_pose"), ("goal_pos", "position")), max_episode_steps=100,
         ),
         TaskSpec(
             "PushCube-v1", "easy", "Push the cube to the goal region in front of it.",
-            (("obj_pose", "pose"), ("goal_pos", "position")), max_episode_steps=100,
+            (("obj_pose", "cube_pose"), ("goal_pos", "position")), max_episode_steps=100,
         ),
         TaskSpec(
             "PullCube-v1", "easy", "Pull the cube back to the goal region behind it.",
-            (("obj_pose", "pose"), ("goal_pos", "position")), max_episode_steps=100,
+            (("obj_pose", "cube_pose"), ("goal_pos", "position")), max_episode_steps=100,
         ),
         TaskSpec(
             "StackCube-v1", "medium", "Pick up the red cube and stack it on top of the green cube.",
-            (("cubeA_pose", "pose"), ("cubeB_pose", "pose")), max_episode_steps=150, **_WRIST,
+            (("cubeA_pose", "cube_pose"), ("cubeB_pose", "cube_pose")), max_episode_steps=150, **_WRIST,
         ),
         TaskSpec(
             "LiftPegUpright-v1", "medium", "Lift the peg lying on the table and stand it upright.",
@@ -100,7 +103,7 @@ TASKS: dict[str, TaskSpec] = {
         ),
         TaskSpec(
             "PokeCube-v1", "medium", "Grasp the peg and use it to poke the cube to the goal region.",
-            (("cube_pose", "pose"), ("peg_pose", "pose"), ("goal_pos", "position")), max_episode_steps=150,
+            (("cube_pose", "cube_pose"), ("peg_pose", "pose"), ("goal_pos", "position")), max_episode_steps=150,
         ),
         TaskSpec(
             "PegInsertionSide-v1", "hard", "Pick up the peg and insert it sideways into the hole of the box.",
@@ -114,7 +117,7 @@ TASKS: dict[str, TaskSpec] = {
         ),
         TaskSpec(
             "StackPyramid-v1", "hard", "Place the red cube beside the green one and stack the blue cube on both.",
-            (("cubeA_pose", "pose"), ("cubeB_pose", "pose"), ("cubeC_pose", "pose")), max_episode_steps=400, **_WRIST,
+            (("cubeA_pose", "cube_pose"), ("cubeB_pose", "cube_pose"), ("cubeC_pose", "cube_pose")), max_episode_steps=400, **_WRIST,
         ),
     )
 }
@@ -209,6 +212,7 @@ class ObservationAdapter:
         if self.obs_mode == "state":
             convert = {
                 "pose": self.to_base_pose,
+                "cube_pose": self.to_base_pose,
                 "position": self.to_base_position,
                 "vector": self.to_base_vector,
                 "size": lambda v: v.double().reshape(len(v), 3),

@@ -48,26 +48,28 @@ class Muscle(nn.Module):
         return self.noise_std * torch.randn(s.shape[0], self.horizon * POSE_DIM, device=s.device, dtype=s.dtype)
 
     def sample(self, s: Tensor, g: Tensor, tcp_pose: Tensor, noise: Tensor | None = None,
-               differentiable: bool = False) -> Tensor:
+               differentiable: bool = False, num_steps: int | None = None) -> Tensor:
         """tau (B, H, 10) for subgoal g from the state s and the current TCP pose (B, 7)."""
         noise = self.draw_noise(s) if noise is None else noise
         cond = torch.cat([s, g], dim=-1)
-        residual = fm.integrate(lambda x, t: self.velocity(x, t, cond), noise, self.num_flow_steps,
+        residual = fm.integrate(lambda x, t: self.velocity(x, t, cond), noise, num_steps or self.num_flow_steps,
                                 differentiable=differentiable)
         return interpolation_prior(tcp_pose, g, self.horizon) + residual.view(-1, self.horizon, POSE_DIM)
 
     def pullback(self, s: Tensor, g: Tensor, tcp_pose: Tensor, direction_fn,
-                 noise: Tensor | None = None) -> tuple[Tensor, Tensor]:
+                 noise: Tensor | None = None, num_steps: int | None = None) -> tuple[Tensor, Tensor]:
         """v_g = J^T v~(tau) with J = d tau / d g at (s, g): one VJP through the differentiable sampler.
 
         `direction_fn(tau) -> v~` gives the trajectory-space direction at the generated segment (the
         Teacher's v~_T). Returns (v_g (B, 10), tau (B, H, 10)). The noise is drawn once, so tau(g) is a
-        deterministic function of g for this call.
+        deterministic function of g for this call. `num_steps` (default: the sampler's) is the length of
+        the differentiated unroll: with the data-predicting flow, 1 step is the Muscle's prediction of
+        the segment from the noise, a cheaper Jacobian of nearly the same map.
         """
         noise = self.draw_noise(s) if noise is None else noise
         g = g.detach().requires_grad_(True)
         with torch.enable_grad():
-            tau = self.sample(s.detach(), g, tcp_pose, noise=noise, differentiable=True)
+            tau = self.sample(s.detach(), g, tcp_pose, noise=noise, differentiable=True, num_steps=num_steps)
             v_tau = direction_fn(tau.detach()).detach()
             (v_g,) = torch.autograd.grad(tau, g, grad_outputs=v_tau.reshape(tau.shape))
         return v_g, tau.detach()

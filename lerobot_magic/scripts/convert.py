@@ -4,6 +4,7 @@
         --repo-id local/pickcube_ms --obs state
     magic-convert maniskill demos/PickCube-v1/motionplanning/trajectory.h5 --replay-control-mode \
         --output datasets/pickcube_mp --repo-id local/pickcube_mp   # pd_joint_pos file -> pd_ee_pose
+    magic-convert canonical-roll datasets/pickcube_state            # migrate a pre-issue-9 dataset in place
 
 The result has the features, keys, frames and metadata that magic-collect writes. The output
 folder must not exist; nothing is left there if the conversion fails.
@@ -42,11 +43,29 @@ def build_parser() -> argparse.ArgumentParser:
         "ManiSkill's replay tool (mani_skill.trajectory.replay_trajectory -c pd_ee_pose)",
     )
     ms.add_argument("--no-progress", action="store_true")
+    roll = sub.add_parser(
+        "canonical-roll",
+        help="migrate a dataset recorded before issue 9: pd_ee_pose roll onto [0, 2 pi)",
+        description="Rewrite the action column of a pd_ee_pose LeRobotDataset with the roll on [0, 2 pi) "
+        "(same rotations, no +-pi jump for LeRobot's normalisation). In place unless --output is given.",
+    )
+    roll.add_argument("root", help="dataset root (meta/info.json)")
+    roll.add_argument("--output", help="write the migrated dataset here instead of replacing root")
+    roll.add_argument("--no-progress", action="store_true")
     return p
 
 
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
+    if args.source == "canonical-roll":
+        from lerobot_magic.data.migrate import canonicalise_roll
+
+        try:
+            summary = canonicalise_roll(args.root, args.output, progress=not args.no_progress)
+        except (FileExistsError, FileNotFoundError, ValueError) as err:
+            raise SystemExit(f"magic-convert: {err}") from err
+        print(json.dumps(summary))
+        return
     if args.max_episodes is not None and args.max_episodes < 1:
         raise SystemExit("magic-convert: --max-episodes must be >= 1")
     from lerobot_magic.data.convert_maniskill import convert_maniskill

@@ -1,7 +1,8 @@
 """`magic-demo` (`make demo`): the main job, offline, on embedded defaults.
 
-1. Offline pretraining with the real CLI, `lerobot-train --policy.type=magic`, on the PickCube-v1 demos
-   shipped in datasets/pickcube_state, for a short CPU budget.
+1. Offline pretraining on the PickCube-v1 demos shipped in datasets/pickcube_state, for a short CPU
+   budget: `magic-train` (the same objective, batches in memory; default) or the real CLI
+   `lerobot-train --policy.type=magic` (`--trainer=lerobot-train`).
 2. A short online game from that checkpoint (`magic-finetune`, preset A0: learned Teacher, gradient-
    agreement coupling, sparse reward), which evaluates the policy before and after on the same unseen
    seeds in ManiSkill PickCube-v1 (CPU sim), ManiSkill's convention (success_once / success_at_end).
@@ -30,10 +31,11 @@ class DemoConfig:
     dataset_repo_id: str = "local/pickcube_state"
     output_dir: Path = Path("outputs/demo")  # replaced on every run
     task: str = "PickCube-v1"
-    steps: int = 1500  # lerobot-train updates (about 10 minutes on 2 CPU cores)
-    batch_size: int = 32
-    num_workers: int = 2  # LeRobot's parquet reads, not the model, bound the step rate on CPU
-    log_freq: int = 25
+    trainer: str = "magic-train"  # "magic-train" (in memory, about 4 min) or "lerobot-train" (parquet DataLoader)
+    steps: int = 3000  # optimiser steps (lerobot-train at batch 32 manages about 1500 in 10 min on 2 CPU cores)
+    batch_size: int = 256
+    num_workers: int = 2  # lerobot-train only: LeRobot's parquet reads, not the model, bound its step rate on CPU
+    log_freq: int = 100
     eval_episodes: int = 20
     eval_seed: int = 1_000_000  # far from the demo seeds 0..49: evaluation states were never demonstrated
     seed: int = 1000
@@ -50,6 +52,18 @@ def _lerobot_train() -> str:
 
 def train(cfg: DemoConfig) -> Path:
     train_dir = cfg.output_dir / "train"
+    if cfg.trainer not in ("magic-train", "lerobot-train"):
+        raise ValueError(f"--trainer must be 'magic-train' or 'lerobot-train'; got {cfg.trainer!r}")
+    if cfg.trainer == "magic-train":
+        local = Path(sys.executable).with_name("magic-train")
+        cmd = [str(local) if local.exists() else "magic-train", f"--dataset_root={cfg.dataset_root}",
+               f"--dataset_repo_id={cfg.dataset_repo_id}", f"--output_dir={train_dir}", f"--steps={cfg.steps}",
+               f"--batch_size={cfg.batch_size}", f"--log_freq={cfg.log_freq}", f"--seed={cfg.seed}",
+               *cfg.policy_args]
+        print("$ " + " ".join(cmd), flush=True)
+        if subprocess.run(cmd, env=dict(os.environ, HF_HUB_OFFLINE="1")).returncode:  # its tqdm bar shows progress
+            raise SystemExit("magic-train failed (its error is above)")
+        return train_dir / "checkpoints" / "last" / "pretrained_model"
     cmd = [
         _lerobot_train(), "--policy.type=magic",
         f"--dataset.repo_id={cfg.dataset_repo_id}", f"--dataset.root={cfg.dataset_root}",
@@ -107,7 +121,7 @@ def plot_losses(rows: list[dict[str, float]], log_freq: int, path: Path) -> None
             values = [r.get(key, float("nan")) for r in rows]
             ax.plot(steps, values, label=key)
         ax.set_title(title)
-        ax.set_xlabel("lerobot-train step")
+        ax.set_xlabel("training step")
         ax.legend(fontsize=8)
         if title in ("total", "Learner flows", "Dual critic (TD)"):
             ax.set_yscale("log")
@@ -126,7 +140,11 @@ def run_demo(cfg: DemoConfig) -> dict:
     cfg.output_dir.mkdir(parents=True)
 
     checkpoint = train(cfg)
-    rows = parse_training_log(cfg.output_dir / "train.log")
+    if cfg.trainer == "magic-train":
+        metrics = cfg.output_dir / "train" / "metrics.jsonl"
+        rows = [json.loads(line) for line in metrics.read_text().splitlines()]
+    else:
+        rows = parse_training_log(cfg.output_dir / "train.log")
     plot_losses(rows, cfg.log_freq, cfg.output_dir / "training_losses.png")
     summary = {"checkpoint": str(checkpoint), "train_steps": cfg.steps, "final_metrics": rows[-1] if rows else {},
                "eval_episodes": cfg.eval_episodes, "config": {k: str(v) for k, v in asdict(cfg).items()}}

@@ -42,13 +42,13 @@ class FlowHead(nn.Module):
     def reward(self, s: Tensor, tau: Tensor) -> Tensor:
         """s (B, S), tau (B, H, 10) -> R_FM in [-1, 1], shape (B,)."""
         x_1 = tau.flatten(1)
-        cosines = []
-        for t_value, x_0 in zip(self.probe_times, self._probe_noise(x_1)):
-            t = torch.full((x_1.shape[0],), t_value, device=x_1.device, dtype=x_1.dtype)
-            path = fm.sample_path(x_1, t=t, x_0=x_0.expand_as(x_1))
-            v = self.velocity(path.x_t, t, s)
-            cosines.append(nn.functional.cosine_similarity(v, path.dx_t, dim=-1))
-        return torch.stack(cosines).mean(0)
+        B, P = x_1.shape[0], len(self.probe_times)
+        # all probes in one pass of the network: rows ordered probe-major, (P * B, D)
+        t = torch.tensor(self.probe_times, device=x_1.device, dtype=x_1.dtype).repeat_interleave(B)
+        x_0 = self._probe_noise(x_1).repeat_interleave(B, dim=0)
+        path = fm.sample_path(x_1.repeat(P, 1), t=t, x_0=x_0)
+        v = self.velocity(path.x_t, t, s.repeat(P, 1))
+        return nn.functional.cosine_similarity(v, path.dx_t, dim=-1).view(P, B).mean(0)
 
     def direction(self, s: Tensor, tau: Tensor) -> Tensor:
         """v~_T (B, H, 10): where the Teacher would move this segment."""

@@ -9,7 +9,8 @@ from lerobot.configs.types import FeatureType
 from lerobot.optim import AdamWConfig
 
 from lerobot_magic.coupling import COUPLINGS
-from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_IMAGES_PREFIX, OBS_STATE, OBS_TCP_POSE
+from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_IMAGES_PREFIX, OBS_STATE, OBS_TCP_POSE, TASKS
+from lerobot_magic.observation import RAW_WIDTH, layout_from_names
 from lerobot_magic.segments import ACTION_DIM
 
 
@@ -18,7 +19,7 @@ from lerobot_magic.segments import ACTION_DIM
 class MagicConfig(PreTrainedConfig):
     # --- segments ---
     horizon: int = 16  # H: env steps per trajectory segment tau (the Muscle's output length)
-    n_action_steps: int = 16  # steps of each segment executed before the Brain picks a new subgoal
+    n_action_steps: int = 8  # steps of each segment executed before re-planning (DESIGN.md: closed loop matters)
     position_scale: float = 0.1  # metres per unit of the segment encoding's relative positions
     binarize_gripper: bool = True  # send +-1 (open / closed), as the demos do; a half-open command drops the cube
     time_shift: int = 8  # offset of the time-shifted negative, in env steps (< horizon)
@@ -27,6 +28,12 @@ class MagicConfig(PreTrainedConfig):
     eye_backbone: str = "state"  # "state" (MLP over proprio + object state), "cnn" or "vc1"
     feature_dim: int = 128  # s_t size
     use_env_state: bool = True  # feed observation.environment_state to the Eye when the dataset has it
+    # The observation representation (lerobot_magic/observation.py). Resolved from the dataset when
+    # the policy is built and saved with the config, so a checkpoint reads observations the same way.
+    env_state_layout: list[list[str]] | None = None  # [key, kind] per entry of observation.environment_state
+    state_columns: list[int] | None = None  # observation.state columns the Eye sees (default: no velocities)
+    use_state_velocities: bool = False  # keep qvel_* columns; the BC probe did better without them
+    workspace_centre: list[float] | None = None  # mean TCP xyz of the training data (base frame, metres)
     vc1_weights: str | None = None  # local checkpoint path or Hub repo id for the "vc1" backbone
     vc1_freeze: bool = True  # keep the pretrained ViT frozen (VC-1's intended use)
     vc1_embed_dim: int = 768  # ViT-B/16 by default; tests build a tiny ViT of the same architecture
@@ -41,6 +48,7 @@ class MagicConfig(PreTrainedConfig):
     brain_prediction: str = "data"  # what the Brain's MLP outputs: "data" (x_1, see DESIGN.md) or "velocity"
     muscle_flow_steps: int = 10  # Euler steps when sampling a segment (also the VJP's unroll length)
     muscle_noise_std: float = 0.1  # source noise of the Muscle's residual flow (segment units)
+    coupling_flow_steps: int | None = None  # Muscle Euler steps the coupling's VJP differentiates (None: muscle_flow_steps)
 
     # --- dual critic ---
     gamma: float = 0.99  # per env step; a segment bootstraps with gamma ** horizon
@@ -53,6 +61,7 @@ class MagicConfig(PreTrainedConfig):
     reward_clip: float = 5.0  # R_max of Proposition 1
     teacher_negatives: str = "structured"  # "structured" (K=4 kinds) or "naive" (ablation A7)
     teacher_state_dim: int = 128
+    teacher_batch_size: int | None = None  # offline: rows of each batch the Teacher's losses use (None: all)
 
     # --- coupling ---
     coupling: str = "agreement"  # one of lerobot_magic.coupling.COUPLINGS
@@ -96,6 +105,10 @@ class MagicConfig(PreTrainedConfig):
             raise ValueError(f"teacher_negatives must be 'structured' or 'naive'; got {self.teacher_negatives!r}")
         if not 0.0 <= self.beta_0 <= 1.0:
             raise ValueError(f"beta_0 must be in [0, 1]; got {self.beta_0}")
+        if self.teacher_batch_size is not None and self.teacher_batch_size < 2:
+            raise ValueError(f"teacher_batch_size must be >= 2 (InfoNCE needs other rows) or None; got {self.teacher_batch_size}")
+        if self.coupling_flow_steps is not None and self.coupling_flow_steps < 1:
+            raise ValueError(f"coupling_flow_steps must be >= 1 or None; got {self.coupling_flow_steps}")
         if self.position_scale <= 0:
             raise ValueError(f"position_scale must be > 0; got {self.position_scale}")
 
@@ -126,6 +139,16 @@ class MagicConfig(PreTrainedConfig):
 
     def validate_features(self) -> None:
         """MAGIC reasons about end-effector poses: say exactly which feature is missing."""
+        if ACTION not in self.output_features:
+            raise ValueError(f"MAGIC needs the output feature {ACTION!r}; got {sorted(self.output_features)}")
+        if self.output_features[ACTION].shape != (ACTION_DIM,):
+            raise ValueError(
+                f"{ACTION!r} must be pd_ee_pose targets of shape ({ACTION_DIM},) (xyz, Euler XYZ, gripper); "
+                f"got {self.output_features[ACTION].shape}. A dataset of joint-position actions (LeRobot's "
+                f"SO-101 / SO-100 recordings, '<motor>.pos') must first be turned into end-effector targets by "
+                f"forward kinematics (the robots/ issue; not available yet); until then train a joint-space "
+                f"policy on it, e.g. lerobot-train --policy.type=act"
+            )
         required = {
             OBS_STATE: "proprioception",
             OBS_TCP_POSE: "TCP pose in the robot base frame, xyz + quaternion wxyz (7)",
@@ -138,13 +161,6 @@ class MagicConfig(PreTrainedConfig):
                 )
         if self.input_features[OBS_TCP_POSE].shape != (7,):
             raise ValueError(f"{OBS_TCP_POSE} must have shape (7,); got {self.input_features[OBS_TCP_POSE].shape}")
-        if ACTION not in self.output_features:
-            raise ValueError(f"MAGIC needs the output feature {ACTION!r}; got {sorted(self.output_features)}")
-        if self.output_features[ACTION].shape != (ACTION_DIM,):
-            raise ValueError(
-                f"{ACTION!r} must be pd_ee_pose targets of shape ({ACTION_DIM},) (xyz, Euler XYZ, gripper); "
-                f"got {self.output_features[ACTION].shape}"
-            )
         if self.eye_backbone != "state" and not self.camera_keys:
             raise ValueError(f"eye_backbone={self.eye_backbone!r} needs camera features observation.images.*; "
                              f"the dataset has {sorted(self.input_features)}")
@@ -155,3 +171,44 @@ class MagicConfig(PreTrainedConfig):
     @property
     def has_env_state(self) -> bool:
         return self.use_env_state and OBS_ENV_STATE in self.input_features
+
+    def resolve_observation_layout(self, dataset_meta=None, dataset_stats=None) -> None:
+        """Fill env_state_layout, state_columns and workspace_centre from the dataset (when unset).
+
+        The layout is the TaskSpec whose task string or column names match the dataset, else it is
+        read off the column names (lerobot_magic.observation.layout_from_names).
+        """
+        features = getattr(dataset_meta, "features", None) or {}
+        if self.has_env_state and self.env_state_layout is None:
+            names = list((features.get(OBS_ENV_STATE) or {}).get("names") or [])
+            tasks = set(getattr(getattr(dataset_meta, "tasks", None), "index", []))
+            spec = next((t for t in TASKS.values() if t.description in tasks and t.env_state_names == names), None)
+            spec = spec or next((t for t in TASKS.values() if t.env_state_names == names), None)
+            if spec is not None:
+                self.env_state_layout = [list(e) for e in spec.env_state]
+            elif names:
+                self.env_state_layout = [list(e) for e in layout_from_names(names)]
+            else:
+                raise ValueError(f"{OBS_ENV_STATE!r} has no column names in the dataset's meta/info.json, so "
+                                 f"MAGIC cannot tell poses from positions; set --policy.env_state_layout")
+        if self.has_env_state:
+            unknown = [kind for _, kind in self.env_state_layout if kind not in RAW_WIDTH]
+            if unknown:
+                raise ValueError(f"env_state_layout kinds must be among {sorted(RAW_WIDTH)}; got {unknown}")
+            width = sum(RAW_WIDTH[kind] for _, kind in self.env_state_layout)
+            if width != self.input_features[OBS_ENV_STATE].shape[0]:
+                raise ValueError(f"env_state_layout {self.env_state_layout} describes {width} columns; "
+                                 f"{OBS_ENV_STATE} has {self.input_features[OBS_ENV_STATE].shape[0]}")
+        if self.state_columns is None:
+            names = list((features.get(OBS_STATE) or {}).get("names") or [])
+            dim = self.input_features[OBS_STATE].shape[0]
+            keep = [i for i, n in enumerate(names) if self.use_state_velocities or not _is_velocity(n)]
+            self.state_columns = keep if names and keep else list(range(dim))
+        if self.workspace_centre is None:
+            stats = (dataset_stats or getattr(dataset_meta, "stats", None) or {}).get(OBS_TCP_POSE, {})
+            mean = stats.get("mean")
+            self.workspace_centre = [float(v) for v in mean[:3]] if mean is not None else [0.0, 0.0, 0.0]
+
+
+def _is_velocity(name: str) -> bool:
+    return name.startswith("qvel") or name.endswith(".vel")

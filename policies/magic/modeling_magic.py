@@ -18,24 +18,19 @@ from torch import Tensor
 
 from lerobot.policies.pretrained import PreTrainedPolicy
 
-from lerobot_magic import se3
 from lerobot_magic.coupling import CouplingInputs, coupling_beta
 from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_STATE, OBS_TCP_POSE
 from lerobot_magic.learner.brain import Brain
 from lerobot_magic.learner.critics import DualCritic, segment_return, td_loss, td_target
 from lerobot_magic.learner.eye import Eye
 from lerobot_magic.learner.muscle import Muscle
+from lerobot_magic.observation import feature_dim, observation_features
 from lerobot_magic.segments import actions_to_segment, segment_to_actions, subgoal_of
 from lerobot_magic.teacher.reward_field import Teacher, TeacherWeights
 
 from .configuration_magic import MagicConfig
 
 REWARD = "next.reward"
-
-
-def tcp_features(tcp_pose: Tensor) -> Tensor:
-    """xyz + 6-D rotation: continuous, unlike the quaternion (q and -q are the same pose)."""
-    return torch.cat([tcp_pose[..., :3], se3.matrix_to_rotation_6d(se3.quaternion_to_matrix(tcp_pose[..., 3:]))], -1)
 
 
 class MagicPolicy(PreTrainedPolicy):
@@ -45,13 +40,13 @@ class MagicPolicy(PreTrainedPolicy):
     def __init__(self, config: MagicConfig, dataset_stats=None, dataset_meta=None, **kwargs):
         super().__init__(config)
         config.validate_features()
+        config.resolve_observation_layout(dataset_meta, dataset_stats)
         self.config = config
         c = config
-        state_dim = c.input_features[OBS_STATE].shape[0]
-        env_dim = c.input_features[OBS_ENV_STATE].shape[0] if c.has_env_state else 0
-        proprio_dim = state_dim + 9
+        obs_dim = feature_dim(self.env_state_layout, len(c.state_columns))
+        self.register_buffer("workspace_centre", torch.tensor(c.workspace_centre, dtype=torch.float32), persistent=False)
         self.eye = Eye(
-            c.eye_backbone, proprio_dim, env_dim if c.eye_backbone == "state" else 0, c.camera_keys,
+            c.eye_backbone, obs_dim, 0, c.camera_keys,
             c.feature_dim, c.hidden_dim,
             vc1_kwargs=dict(img_size=c.vc1_img_size, embed_dim=c.vc1_embed_dim, depth=c.vc1_depth,
                             num_heads=c.vc1_num_heads),
@@ -61,7 +56,7 @@ class MagicPolicy(PreTrainedPolicy):
         self.muscle = Muscle(c.feature_dim, c.horizon, c.hidden_dim, c.num_layers, c.muscle_flow_steps, c.muscle_noise_std)
         self.critic = DualCritic(c.feature_dim, c.hidden_dim)
         self.teacher = Teacher(
-            proprio_dim + env_dim, c.horizon, c.hidden_dim, c.teacher_state_dim, c.position_scale,
+            obs_dim, c.horizon, c.hidden_dim, c.teacher_state_dim, c.position_scale,
             TeacherWeights(c.lambda_ebm, c.lambda_fm, c.reward_clip, c.teacher_negatives), c.num_layers,
         )
         # Learner updates so far: drives the coupling's warm-up and is saved with the weights.
@@ -107,17 +102,24 @@ class MagicPolicy(PreTrainedPolicy):
         return self._action_queue.popleft()
 
     # ------------------------------------------------------------------ inputs
+    @property
+    def env_state_layout(self) -> list[tuple[str, str]]:
+        return [tuple(e) for e in self.config.env_state_layout] if self.config.has_env_state else []
+
+    def observation_features(self, obs: dict[str, Tensor]) -> Tensor:
+        """The representation of lerobot_magic/observation.py: what the Eye (beside any cameras) and
+        the Teacher read of a normalised observation batch."""
+        c = self.config
+        state = obs[OBS_STATE][..., c.state_columns]
+        env_state = obs.get(OBS_ENV_STATE) if c.has_env_state else None
+        return observation_features(state, obs[OBS_TCP_POSE], env_state, self.env_state_layout,
+                                    self.workspace_centre.to(state.dtype), c.position_scale)
+
     def eye_inputs(self, obs: dict[str, Tensor]) -> tuple[Tensor, Tensor | None, dict[str, Tensor]]:
-        proprio = torch.cat([obs[OBS_STATE], tcp_features(obs[OBS_TCP_POSE])], dim=-1)
-        env_state = obs.get(OBS_ENV_STATE) if self.config.has_env_state else None
-        images = {k: obs[k] for k in self.config.camera_keys}
-        return proprio, env_state, images
+        return self.observation_features(obs), None, {k: obs[k] for k in self.config.camera_keys}
 
     def teacher_obs_of(self, obs: dict[str, Tensor]) -> Tensor:
-        parts = [obs[OBS_STATE], tcp_features(obs[OBS_TCP_POSE])]
-        if self.config.has_env_state:
-            parts.append(obs[OBS_ENV_STATE])
-        return torch.cat(parts, dim=-1)
+        return self.observation_features(obs)
 
     def _at_time(self, batch: dict[str, Tensor], index: int) -> dict[str, Tensor]:
         keys = [OBS_STATE, OBS_TCP_POSE, *self.config.camera_keys]
@@ -143,10 +145,10 @@ class MagicPolicy(PreTrainedPolicy):
         obs_now, obs_next = self._at_time(batch, 0), self._at_time(batch, 1)
         tcp_now = obs_now[OBS_TCP_POSE]
         tau = actions_to_segment(actions[:, :H], tcp_now, c.position_scale)
+        B = tau.shape[0]
         tau_shifted = actions_to_segment(actions[:, c.time_shift : c.time_shift + H], tcp_now, c.position_scale)
         g = subgoal_of(tau)
 
-        B = tau.shape[0]
         both = {k: torch.cat([obs_now[k], obs_next[k]]) for k in obs_now}
         s_now, s_next = self.eye(*self.eye_inputs(both)).split(B)
 
@@ -154,7 +156,8 @@ class MagicPolicy(PreTrainedPolicy):
         brain_loss, brain_info = self.brain.loss(s_now, g)
         teacher_obs = self.teacher_obs_of(obs_now)
         s_teacher = self.teacher.encoder(teacher_obs)
-        teacher_loss, teacher_info = self.teacher.loss_from_features(s_teacher, tau, tau_shifted)
+        n_t = B if c.teacher_batch_size is None else min(B, c.teacher_batch_size)  # rows are i.i.d.: the first n_t
+        teacher_loss, teacher_info = self.teacher.loss_from_features(s_teacher[:n_t], tau[:n_t], tau_shifted[:n_t])
 
         # Dual critic on segment transitions (s_t, g_t, sum_k gamma^k r_k, s_{t+H}, g_{t+H}); the Eye is
         # trained by the generative losses only (stop-gradient into the critics, as in DrQ-style
@@ -212,7 +215,7 @@ class MagicPolicy(PreTrainedPolicy):
             direction_fn = lambda tau: self.teacher.direction(teacher_obs, tau)  # noqa: E731
         inputs = CouplingInputs(teacher_reward=r_teacher, subgoal=g)
         if c.coupling in ("agreement", "advantage") and step >= c.warmup_steps:
-            v_t, _ = self.muscle.pullback(s, g, tcp_pose, direction_fn)
+            v_t, _ = self.muscle.pullback(s, g, tcp_pose, direction_fn, num_steps=c.coupling_flow_steps)
             inputs.teacher_direction = v_t
             inputs.grad_q_task = self.critic.task_value_gradient(s, g)
             inputs.q_task = lambda g_: self.critic.q_task(s, g_).min(0).values

@@ -1,8 +1,11 @@
 """Pre/post-processors for MAGIC: LeRobot's standard pipeline, with one departure.
 
-`observation.tcp_pose` is left out of normalisation: the policy needs the metric pose to anchor a
-segment (relative positions, absolute rotations) and to turn the generated segment back into
-`pd_ee_pose` targets. Actions are SE(3) targets and stay unnormalised (IDENTITY in the config).
+`observation.tcp_pose` and `observation.environment_state` are left out of normalisation: the policy
+needs the metric TCP pose to anchor a segment (relative positions, absolute rotations) and to turn
+the generated segment back into `pd_ee_pose` targets, and both feed the observation representation
+(lerobot_magic/observation.py), which works in fixed metric units because per-column mean/std turns
+near-constant quaternion columns into huge inputs. Actions are SE(3) targets and stay unnormalised
+(IDENTITY in the config).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from lerobot.processor import (
 )
 from lerobot.processor.factory import make_policy_processor_pipelines
 
-from lerobot_magic.envs.maniskill import OBS_TCP_POSE
+from lerobot_magic.envs.maniskill import OBS_ENV_STATE, OBS_TCP_POSE
 
 from .configuration_magic import MagicConfig
 
@@ -53,7 +56,7 @@ def make_magic_pre_post_processors(
     PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
     PolicyProcessorPipeline[PolicyAction, PolicyAction],
 ]:
-    normalized_inputs = {k: ft for k, ft in config.input_features.items() if k != OBS_TCP_POSE}
+    normalized_inputs = {k: ft for k, ft in config.input_features.items() if k not in (OBS_TCP_POSE, OBS_ENV_STATE)}
     return make_policy_processor_pipelines(
         input_steps=[
             RenameObservationsProcessorStep(rename_map={}),
