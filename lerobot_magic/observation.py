@@ -33,9 +33,7 @@ import torch
 from torch import Tensor
 
 from lerobot_magic import se3
-
-# Width of each env_state kind in the raw observation (mirrors envs/maniskill.py::ENV_STATE_KINDS).
-RAW_WIDTH = {"pose": 7, "cube_pose": 7, "position": 3, "vector": 3, "size": 3, "scalar": 1}
+from lerobot_magic.envs.maniskill import ENV_STATE_KINDS as RAW_WIDTH  # width of each kind in the raw observation
 POSITIONAL = ("pose", "cube_pose", "position")
 
 
