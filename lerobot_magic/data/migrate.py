@@ -51,16 +51,18 @@ def canonicalise_roll(root: str | Path, output: str | Path | None = None, progre
     task_of = {int(i): t for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"])}
     in_place = output is None
     target = root.parent / f".{root.name}.migrated" if in_place else Path(output).resolve()
-    shutil.rmtree(target, ignore_errors=True) if in_place else None
+    if in_place:
+        shutil.rmtree(target, ignore_errors=True)  # a leftover of an interrupted migration
     first_task = task_of[int(rows[0]["task_index"])]
     changed, total = 0, 0
     with DemoRecorder(target, dataset.repo_id, features, first_task, fps=dataset.fps,
                       robot_type=info.get("robot_type") or "panda", extra_info=extra) as recorder:
         for episode in tqdm(np.unique(episodes), desc=f"migrate {root.name}", disable=not progress):
             idx = np.nonzero(episodes == episode)[0].tolist()
+            episode_rows = rows.select(idx)
             frames = {}
             for key, spec in features.items():
-                column = rows.select(idx)[key]
+                column = episode_rows[key]
                 if spec["dtype"] in ("image", "video"):
                     frames[key] = np.stack([_image_hwc_uint8(img) for img in column])
                 else:

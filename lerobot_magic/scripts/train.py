@@ -54,8 +54,9 @@ class TrainConfig:
 
 
 def dataset_task(root: Path) -> str | None:
-    meta = root / "meta" / "magic_collection.json"
-    return json.loads(meta.read_text()).get("env_id") if meta.exists() else None
+    from lerobot_magic.data.recorder import COLLECTION_INFO, read_collection_info
+
+    return read_collection_info(root).get("env_id") if (root / COLLECTION_INFO).exists() else None
 
 
 def build(cfg: TrainConfig):
