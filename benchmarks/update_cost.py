@@ -7,7 +7,7 @@ shipped PickCube demos, with the coupling on (past its warm-up). SAC: CleanRL's 
 update (Gaussian tanh actor, twin Q with Polyak targets, learned entropy temperature), with MAGIC's
 observation width as input, its 10-D subgoal as action and the same hidden width and depth (3 x 256).
 The two are timed alternately, so machine load hits both alike; the figure is the ratio of medians.
-The coupling's share is the time of `coupling_weights` (the Muscle VJP, grad_g Q_task, Teacher
+The coupling's share is the time of `objective.coupling_weights` (the Muscle VJP, grad_g Q_task, Teacher
 direction) inside MAGIC's forward. Writes `<results_dir>/<name>.json`.
 """
 
@@ -113,7 +113,9 @@ def main() -> None:
                  torch.randn(cfg.batch_size), torch.randn(cfg.batch_size, obs_dim), torch.zeros(cfg.batch_size)]
 
     coupling_time = []
-    original = policy.coupling_weights
+    from lerobot_magic.learner import objective
+
+    original = objective.coupling_weights
 
     def timed_coupling(*args, **kwargs):
         t = time.perf_counter()
@@ -121,7 +123,7 @@ def main() -> None:
         coupling_time.append(time.perf_counter() - t)
         return out
 
-    policy.coupling_weights = timed_coupling
+    objective.coupling_weights = timed_coupling  # critic_loss looks it up in its module at each call
 
     def magic_step():
         loss, _ = policy.forward(batches.sample(cfg.batch_size))

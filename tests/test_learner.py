@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from lerobot_magic.learner.brain import Brain, importance_weights
-from lerobot_magic.learner.critics import DualCritic, segment_return, td_target
+from lerobot_magic.learner.critics import DualCritic, segment_return
 from lerobot_magic.learner.eye import Eye
 from lerobot_magic.learner.muscle import Muscle
 from lerobot_magic.learner.vc1 import VC1, load_vc1_weights
@@ -80,9 +80,6 @@ def test_dual_critic_targets_and_gradient():
     assert critic.task_value_gradient(s, g).shape == (6, 10)
     r = segment_return(torch.ones(2, 3), gamma=0.5, is_pad=torch.tensor([[False, False, False], [False, True, True]]))
     torch.testing.assert_close(r, torch.tensor([1.75, 1.0]))
-    next_q = torch.tensor([[1.0, 5.0], [3.0, 2.0]])
-    target = td_target(torch.tensor([0.0, 1.0]), torch.tensor([False, True]), next_q, gamma_h=0.5)
-    torch.testing.assert_close(target, torch.tensor([0.5, 1.0]))  # min over twins; no bootstrap when done
     before = [p.clone() for p in critic.q_task_target.parameters()]
     with torch.no_grad():
         for p in critic.q_task.parameters():

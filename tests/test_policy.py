@@ -36,8 +36,8 @@ def test_forward_returns_prefixed_losses_and_learns(state_dataset_root):
     for _ in range(40):
         loss, info = policy.forward(batch)
         opt.zero_grad(); loss.backward(); opt.step(); policy.update()
-    assert info["muscle/fm_loss"] < first["muscle/fm_loss"]
-    assert info["brain/fm_loss"] < first["brain/fm_loss"]
+    assert info["muscle/loss"] < first["muscle/loss"]
+    assert info["brain/loss"] < first["brain/loss"]
     assert info["teacher/infonce_loss"] < first["teacher/infonce_loss"]
     assert policy.num_updates.item() == 40
     with pytest.raises(ValueError, match="reduction='mean' only"):

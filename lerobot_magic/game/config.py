@@ -9,8 +9,8 @@ from lerobot.configs.default import WandBConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
-TEACHERS = ("learned", "oracle", "none")  # the learned reward field, the scripted expert (A4), no Teacher (A1, A9, A10)
-ACTORS = ("critic", "bc")  # ISFM weighted by Q_shaped, or behaviour cloning on D_E (DAgger-style A9, A10)
+from lerobot_magic.learner.objective import ACTORS  # ISFM weighted by Q_shaped, or BC on D_E (A9, A10)
+from lerobot_magic.teacher.signal import TEACHER_SIGNALS as TEACHERS  # learned, scripted expert (A4), none
 QUERIES = ("none", "random", "thrifty", "dagger")  # when the scripted expert is asked (see interventions.py)
 RERUN_MODES = ("spawn", "save", "off")
 

@@ -10,21 +10,21 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from lerobot_magic.envs.maniskill import OBS_ENV_STATE, OBS_STATE, OBS_TCP_POSE, ensure_vulkan_icd
+from lerobot_magic.envs.maniskill import OBS_TCP_POSE, ensure_vulkan_icd
 from lerobot_magic.game.checkpoint import (PRETRAINED, last_checkpoint, load_game_state, remove_partial,
                                            save_checkpoint, set_rng_state)
 from lerobot_magic.game.config import GameConfig
 from lerobot_magic.game.interventions import QueryCounter, QueryGate
 from lerobot_magic.game.observe import RRD_NAME, MetricsLog, RerunLog, plot_curves
 from lerobot_magic.game.players import Players, check_finite
-from lerobot_magic.game.presets import get_preset
+from lerobot_magic.game.presets import build_configs
 from lerobot_magic.game.replay import SegmentReplay, demo_transitions, make_transitions, to_tensor_obs
 from lerobot_magic.game.segment_env import SegmentEnv
 from lerobot_magic.segments import actions_to_segment, subgoal_of
@@ -53,32 +53,6 @@ def load_policy(cfg: GameConfig, checkpoint: Path | None = None):
         pre, post = make_pre_post_processors(policy.config, dataset_stats=meta.stats)
     policy.train()
     return policy, pre, post
-
-
-def apply_preset(cfg: GameConfig, policy) -> str:
-    """Write the preset's values into both configs (and the Teacher's weights); returns its description."""
-    if cfg.preset == "custom":
-        description = "custom (flags as given)"
-    else:
-        preset = get_preset(cfg.preset)
-        for key, value in preset.game.items():
-            setattr(cfg, key, value)
-        for key, value in preset.policy.items():
-            setattr(policy.config, key, value)
-        description = preset.description
-    c = policy.config
-    c.warmup_steps = cfg.warmup_steps
-    policy.teacher.weights = replace(policy.teacher.weights, lambda_ebm=c.lambda_ebm, lambda_fm=c.lambda_fm,
-                                     negatives=c.teacher_negatives)
-    cfg.validate()
-    return description
-
-
-def policy_obs_keys(policy) -> list[str]:
-    keys = [OBS_STATE, OBS_TCP_POSE, *policy.config.camera_keys]
-    if policy.config.has_env_state:
-        keys.append(OBS_ENV_STATE)
-    return keys
 
 
 def make_segment_env(cfg: GameConfig, horizon: int, seeds: list[int] | None, with_expert: bool):
@@ -114,10 +88,12 @@ class Game:
         np.random.seed(cfg.seed)
 
         self.policy, self.pre, self.post = load_policy(cfg, resume_from / PRETRAINED if resume_from else None)
-        self.preset_description = apply_preset(cfg, self.policy)
+        cfg, policy_config, self.preset_description = build_configs(cfg, self.policy.config)
+        self.cfg = cfg
+        self.policy.use_config(policy_config)
         self.players = Players(self.policy, self.pre, cfg)
         c = self.policy.config
-        self.obs_keys = policy_obs_keys(self.policy)
+        self.obs_keys = self.policy.obs_keys
 
         demos = demo_transitions(cfg.dataset_root, cfg.dataset_repo_id, c.horizon, c.time_shift, c.gamma,
                                  c.position_scale, self.obs_keys)

@@ -1,4 +1,6 @@
-"""The two players of the game and their updates (Sections 2.1, 2.4, 2.5).
+"""The two players of the game and their updates (Sections 2.1, 2.4, 2.5). The losses are
+learner/objective.py's, the same as offline training's; this room owns the optimisers, the two
+step-size schedules and the acting.
 
 Learner update (slow, alpha^L_n), on a batch mixed from D_E and the online buffer:
   - dual critic on segment transitions: Q_task <- R_env,  Q_shaped <- R_env + beta_t R_T, with beta_t
@@ -23,10 +25,9 @@ from torch import Tensor
 from lerobot_magic.envs.maniskill import OBS_IMAGES_PREFIX, OBS_TCP_POSE
 from lerobot_magic.game.config import GameConfig
 from lerobot_magic.game.schedules import RobbinsMonro, check_two_timescales
-from lerobot_magic.learner.brain import importance_weights
-from lerobot_magic.learner.critics import td_loss
-from lerobot_magic.segments import actions_to_segment, subgoal_of
-from lerobot_magic.teacher.oracle import oracle_direction, oracle_reward
+from lerobot_magic.learner.objective import LearnerObjective, SegmentBatch, coupling_weights, learner_loss, teacher_loss
+from lerobot_magic.segments import actions_to_segment
+from lerobot_magic.teacher.signal import teacher_signal
 
 
 class NonFiniteError(RuntimeError):
@@ -55,9 +56,12 @@ class Players:
     def __init__(self, policy, preprocessor, cfg: GameConfig):
         self.policy, self.preprocessor, self.cfg = policy, preprocessor, cfg
         self.device = next(policy.parameters()).device
-        teacher_ids = {id(p) for p in policy.teacher.parameters()}
-        learner = [p for p in policy.parameters() if p.requires_grad and id(p) not in teacher_ids]
-        self.learner_opt = torch.optim.AdamW(learner, lr=cfg.learner_lr)
+        self.objective = LearnerObjective(actor=cfg.actor, actor_candidates=cfg.actor_candidates, alpha=cfg.alpha,
+                                          alpha_relative=cfg.alpha_relative, fit_muscle=cfg.finetune_muscle,
+                                          critic_weight=policy.config.critic_weight)
+        self.signal = teacher_signal(cfg.teacher, policy)
+        self.learner_params = policy.learner_parameters()
+        self.learner_opt = torch.optim.AdamW(self.learner_params, lr=cfg.learner_lr)
         self.teacher_opt = torch.optim.AdamW(policy.teacher.parameters(), lr=cfg.teacher_lr)
         self.learner_schedule = RobbinsMonro(cfg.learner_kappa, cfg.schedule_n0)
         self.teacher_schedule = RobbinsMonro(cfg.teacher_kappa, cfg.schedule_n0)
@@ -95,30 +99,21 @@ class Players:
         actions = self.executable(tau, tcp)
         return Decision(subgoal=g, tau=tau, actions=actions.cpu().numpy(), features=s, batch=batch)
 
-    def teacher_reward(self, teacher_obs: Tensor, tau: Tensor, tau_expert: Tensor | None) -> Tensor:
-        if self.cfg.teacher == "learned":
-            return self.policy.teacher.reward(teacher_obs, tau)
-        if self.cfg.teacher == "oracle":
-            return oracle_reward(tau, tau_expert, self.policy.config.reward_clip)
-        return torch.zeros(tau.shape[0], device=tau.device)
-
-    def direction_fn(self, teacher_obs: Tensor, tau_expert: Tensor | None):
-        if self.cfg.teacher == "oracle":
-            return lambda tau: oracle_direction(tau, tau_expert)
-        return lambda tau: self.policy.teacher.direction(teacher_obs, tau)
-
     def assess(self, decision: Decision, tau_executed: Tensor, tau_expert: Tensor | None) -> dict[str, Tensor]:
         """beta_t, R_T, Q_task, Q_shaped at the decision (what rerun shows), per sub-env."""
         p = self.policy
-        batch = decision.batch
-        teacher_obs = p.teacher_obs_of(batch)
         s, g = decision.features, decision.subgoal
+        n = g.shape[0]
+        at = SegmentBatch(obs=decision.batch, next_obs=decision.batch, tau=tau_executed, subgoal=g,
+                          reward=g.new_zeros(n), num_steps=torch.zeros(n, dtype=torch.long, device=g.device),
+                          terminated=torch.zeros(n, dtype=torch.bool, device=g.device),
+                          expert=torch.zeros(n, dtype=torch.bool, device=g.device), tau_expert=tau_expert)
+        teacher_obs = p.teacher_obs_of(decision.batch)
         with torch.no_grad():
-            r_t = self.teacher_reward(teacher_obs, tau_executed, tau_expert)
+            r_t = self.signal.reward(teacher_obs, tau_executed, tau_expert)
             q_task = p.critic.q_task(s, g).min(0).values
             q_shaped = p.critic.q_shaped(s, g).min(0).values
-        beta, _ = p.coupling_weights(s, g, batch[OBS_TCP_POSE], teacher_obs, r_t, step=self.updates,
-                                     direction_fn=self.direction_fn(teacher_obs, tau_expert))
+        beta, _ = coupling_weights(p, s, at, teacher_obs, r_t, self.signal, step=self.updates)
         return {"beta": beta, "teacher_reward": r_t, "q_task": q_task, "q_shaped": q_shaped}
 
     @torch.no_grad()
@@ -134,91 +129,39 @@ class Players:
 
     # ------------------------------------------------------------------ Learner
     def learner_update(self, rows: dict[str, Tensor]) -> dict[str, float]:
-        p, c, cfg = self.policy, self.policy.config, self.cfg
-        rows = {k: v.to(self.device) for k, v in rows.items()}
-        obs, nxt = self.policy_obs(rows, "obs/"), self.policy_obs(rows, "next_obs/")
-        B = rows["reward"].shape[0]
-        s, s_next = p.encode({k: torch.cat([obs[k], nxt[k]]) for k in obs}).split(B)
-        tau, g, tcp, expert = rows["tau"], rows["subgoal"], obs[OBS_TCP_POSE], rows["expert"]
-        s_c, s_next_c = s.detach(), s_next.detach()
-        teacher_obs = p.teacher_obs_of(obs)
-
-        with torch.no_grad():
-            r_t = self.teacher_reward(teacher_obs, tau, rows["tau_expert"])
-            g_next = p.brain.sample(s_next_c)
-            bootstrap = (c.gamma ** rows["num_steps"].float()) * (~rows["terminated"]).float()
-            target_task = rows["reward"] + bootstrap * p.critic.q_task_target(s_next_c, g_next).min(0).values
-        beta, coupling_info = p.coupling_weights(s_c, g, tcp, teacher_obs, r_t, step=self.updates,
-                                                 direction_fn=self.direction_fn(teacher_obs, rows["tau_expert"]))
-        with torch.no_grad():
-            target_shaped = (rows["reward"] + beta * r_t
-                             + bootstrap * p.critic.q_shaped_target(s_next_c, g_next).min(0).values)
-        q_task, q_shaped = p.critic.q_task(s_c, g), p.critic.q_shaped(s_c, g)
-        q_task_loss, q_shaped_loss = td_loss(q_task, target_task), td_loss(q_shaped, target_shaped)
-
-        ess = q_spread = float("nan")
-        if cfg.actor == "critic":
-            M = cfg.actor_candidates
-            with torch.no_grad():
-                samples = p.brain.sample(s_c.repeat_interleave(M, 0)).view(B, M, -1)
-                candidates = torch.cat([g[:, None], samples], 1)  # (B, M + 1, 10)
-                s_rep = s_c[:, None].expand(B, M + 1, s_c.shape[-1]).reshape(B * (M + 1), -1)
-                q_cand = p.critic.q_shaped(s_rep, candidates.reshape(B * (M + 1), -1)).min(0).values.view(B, M + 1)
-                # Temperature alpha in units of the batch's typical spread of Q among a state's candidates
-                # (DESIGN.md): still softmax(Q / alpha') with alpha' > 0, but meaningful whatever Q's scale.
-                q_scale = q_cand.std(1).mean().clamp_min(1e-6) if cfg.alpha_relative else 1.0
-                weights = importance_weights(q_cand, cfg.alpha * q_scale)
-            brain_loss, _ = p.brain.loss(s.repeat_interleave(M + 1, 0), candidates.reshape(B * (M + 1), -1),
-                                         weights.reshape(-1))
-            # Effective sample size of the weights per state, as a share of M + 1: 1 = uniform (plain
-            # self-imitation), 1 / (M + 1) = one candidate takes all (greedy).
-            ess = (weights.sum(1).pow(2) / weights.pow(2).sum(1)).mean().item() / (M + 1)
-            q_spread = (q_cand.max(1).values - q_cand.min(1).values).mean().item()
-        else:  # behaviour cloning on the expert rows (demos, takeovers, labels)
-            brain_loss = p.brain.loss(s[expert], g[expert])[0] if expert.any() else s.sum() * 0
-        muscle_loss = s.sum() * 0
-        if cfg.finetune_muscle and expert.any():
-            muscle_loss, _ = p.muscle.loss(s[expert], subgoal_of(tau[expert]), tcp[expert], tau[expert])
-
-        loss = q_task_loss + q_shaped_loss + brain_loss + muscle_loss
+        """One Learner step of the shared objective (learner/objective.py) on replay rows."""
+        batch = SegmentBatch.from_replay({k: v.to(self.device) for k, v in rows.items()}, self.policy_obs)
+        loss, info = learner_loss(self.policy, batch, self.objective, self.signal, step=self.updates)
         check_finite("Learner loss", loss.detach(), f" at Learner update {self.updates}")
         self.learner_opt.zero_grad(set_to_none=True)
         loss.backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_(
-            [q for group in self.learner_opt.param_groups for q in group["params"]], cfg.grad_clip_norm)
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.learner_params, self.cfg.grad_clip_norm)
         self.learner_opt.step()
-        p.critic.update_targets(c.target_tau)
+        self.policy.critic.update_targets(self.policy.config.target_tau)
         self.learner_sched.step()
         self.updates += 1
-        return {
-            "critic/q_task_loss": q_task_loss.item(), "critic/q_shaped_loss": q_shaped_loss.item(),
-            "critic/q_task_mean": q_task.mean().item(), "critic/q_shaped_mean": q_shaped.mean().item(),
-            "brain/loss": brain_loss.item(), "brain/weights_ess": ess, "brain/q_spread": q_spread, "muscle/fm_loss": muscle_loss.item(),
-            "teacher/reward_mean": r_t.mean().item(), "learner/grad_norm": float(grad_norm),
-            "learner/lr": self.learner_opt.param_groups[0]["lr"],
-            **{f"coupling/{k}": v for k, v in coupling_info.items()},
-        }
+        return {**info, "learner/grad_norm": float(grad_norm), "learner/lr": self.learner_opt.param_groups[0]["lr"]}
 
     # ------------------------------------------------------------------ Teacher
     def teacher_update(self, rows: dict[str, Tensor]) -> dict[str, float]:
+        """One Teacher step on D_E rows: InfoNCE over the K structured negatives (plus the Learner's own
+        segment at each expert state when `learner_negatives`) and the FM head."""
         p, cfg = self.policy, self.cfg
-        rows = {k: v.to(self.device) for k, v in rows.items()}
-        obs = self.policy_obs(rows, "obs/")
-        tcp = obs[OBS_TCP_POSE]
+        batch = SegmentBatch.from_replay({k: v.to(self.device) for k, v in rows.items()}, self.policy_obs)
         extra = None
         if cfg.learner_negatives:
+            tcp = batch.obs[OBS_TCP_POSE]
             with torch.no_grad():
-                s = p.encode(obs)
+                s = p.encode(batch.obs)
                 tau_learner = p.muscle.sample(s, p.brain.sample(s), tcp)
                 extra = actions_to_segment(self.executable(tau_learner, tcp), tcp, p.config.position_scale)[:, None]
-        loss, info = p.teacher.loss_from_features(p.teacher.encoder(p.teacher_obs_of(obs)), rows["tau"],
-                                                  rows["tau_shifted"], extra)
+        loss, info = teacher_loss(p, batch, extra_negatives=extra)
         check_finite("Teacher loss", loss.detach(), f" at Learner update {self.updates}")
         self.teacher_opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(p.teacher.parameters(), cfg.grad_clip_norm)
         self.teacher_opt.step()
-        return {f"teacher/{k}": v for k, v in info.items()} | {"teacher/lr": self.teacher_opt.param_groups[0]["lr"]}
+        return info | {"teacher/lr": self.teacher_opt.param_groups[0]["lr"]}
 
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict:

@@ -1,13 +1,14 @@
-"""The paper's ablations (Section 3) as data: each preset is a set of field values, applied once to the
-policy config and the game config before the run starts. The code below the presets reads plain fields
-(`teacher`, `coupling`, `actor`, `queries`, ...) and never asks which preset it is in.
+"""The paper's ablations (Section 3) as data: each preset is a set of field values from which
+`build_configs` makes the run's game config and policy config (new objects, before the run starts;
+nothing is patched later). The code below the presets reads plain fields (`teacher`, `coupling`,
+`actor`, `queries`, ...) and never asks which preset it is in.
 
 The paper's list skips A8; we keep its numbering.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 
 
 @dataclass(frozen=True)
@@ -44,3 +45,22 @@ def get_preset(name: str) -> Preset:
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; choose one of {list(PRESETS)} or 'custom'")
     return PRESETS[name]
+
+
+def build_configs(game, policy_config):
+    """(GameConfig, MagicConfig, description) of a run: the preset's values over the given configs
+    (`--preset=custom` keeps them as given). The game's N_warm becomes the policy's warm-up, since the
+    game counts its own Learner updates. Only training knobs may change, never the architecture."""
+    if game.preset == "custom":
+        game_values, policy_values, description = {}, {}, "custom (flags as given)"
+    else:
+        preset = get_preset(game.preset)
+        game_values, policy_values, description = preset.game, preset.policy, preset.description
+    for what, values, config in (("GameConfig", game_values, game), ("MagicConfig", policy_values, policy_config)):
+        unknown = sorted(set(values) - {f.name for f in fields(config)})
+        if unknown:
+            raise ValueError(f"preset {game.preset!r} sets {unknown}, which are not {what} fields")
+    game = replace(game, **game_values)
+    policy_config = replace(policy_config, **policy_values, warmup_steps=game.warmup_steps)
+    game.validate()
+    return game, policy_config, description

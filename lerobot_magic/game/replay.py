@@ -27,6 +27,7 @@ from torch import Tensor
 
 from lerobot_magic.envs.maniskill import ACTION, OBS_IMAGES_PREFIX, OBS_TCP_POSE
 from lerobot_magic.learner.critics import segment_return
+from lerobot_magic.learner.objective import segment_outcome
 from lerobot_magic.segments import actions_to_segment, subgoal_of
 
 REWARD, SUCCESS, DONE = "next.reward", "next.success", "next.done"
@@ -160,14 +161,9 @@ def demo_transitions(root: str | Path, repo_id: str, horizon: int, time_shift: i
     window = lambda offset: torch.minimum(t[:, None] + offset + torch.arange(horizon)[None], last[:, None])  # noqa: E731
     actions = columns[ACTION].float()
     succeeded = (columns[SUCCESS] if SUCCESS in columns else columns[REWARD] > 0).reshape(n).bool()
-    num_steps = torch.minimum(torch.full_like(t, horizon), ends - t)
-    in_window = torch.arange(horizon)[None] < num_steps[:, None]
-    success_window = succeeded[window(0)] & in_window
-    reaches_success = success_window.any(1)
-    first_success = success_window.float().argmax(1)  # index of the first True (0 when none)
-    num_steps = torch.where(reaches_success, first_success + 1, num_steps)
-    rewards = torch.zeros(n, horizon)
-    rewards[reaches_success, first_success[reaches_success]] = 1.0
+    after_end = torch.arange(horizon)[None] >= (ends - t)[:, None]  # window steps past the episode
+    rewards = (succeeded[window(0)] & ~after_end).float()  # R_env sparse: 1 on each successful step
+    _, num_steps, reaches_success = segment_outcome(rewards, after_end, gamma)  # the objective's own rule
     ends_inside = t + num_steps >= ends
     next_index = torch.minimum(t + num_steps, last)
     obs = {k: columns[k] if k.startswith(OBS_IMAGES_PREFIX) else columns[k].float() for k in obs_keys}

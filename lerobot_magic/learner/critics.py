@@ -1,8 +1,9 @@
 """The Brain's dual critic: Q_task learns from R_env only, Q_shaped from R_env + beta_t R_T.
 
 Each is a twin Q (clipped double Q, Fujimoto et al. 2018) over (s, g) with a Polyak-averaged target.
-Segments are the critic's time step: one transition spans H env steps, so rewards are discounted
-within the segment and the bootstrap uses gamma^H.
+Segments are the critic's time step: one transition spans the steps a segment executed, so rewards
+are discounted within the segment and the bootstrap uses gamma^(steps executed)
+(learner/objective.py::bootstrap_discount, the one rule offline and online).
 """
 
 from __future__ import annotations
@@ -57,12 +58,6 @@ def segment_return(rewards: Tensor, gamma: float, is_pad: Tensor | None = None) 
         rewards = rewards.masked_fill(is_pad, 0.0)
     discounts = gamma ** torch.arange(rewards.shape[-1], device=rewards.device, dtype=rewards.dtype)
     return (rewards * discounts).sum(-1)
-
-
-def td_target(reward: Tensor, done: Tensor, next_q: Tensor, gamma_h: float) -> Tensor:
-    """r + gamma^H (1 - done) min_i Q'_i; `next_q` is (2, B) from the target twin. Truncation is not
-    termination: callers pass done = terminated only, so time-outs still bootstrap."""
-    return reward + gamma_h * (1.0 - done.float()) * next_q.min(0).values
 
 
 def td_loss(q: Tensor, target: Tensor) -> Tensor:

@@ -110,7 +110,7 @@ def plot_losses(rows: list[dict[str, float]], log_freq: int, path: Path) -> None
         ("total", ["loss"]),
         ("Teacher", ["teacher/infonce_loss", "teacher/fm_loss"]),
         ("Teacher ranking", ["teacher/infonce_accuracy"]),
-        ("Learner flows", ["muscle/fm_loss", "brain/fm_loss"]),
+        ("Learner flows", ["muscle/loss", "brain/loss"]),
         ("Dual critic (TD)", ["critic/q_task_loss", "critic/q_shaped_loss"]),
         ("Coupling", ["coupling/beta_mean"]),
     ]

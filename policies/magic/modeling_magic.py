@@ -4,9 +4,10 @@
                                             Teacher(s_t, tau_t) --> R_T, v~_T
                   grad_g Q_task  vs  J^T v~_T  --coupling--> beta_t --> Q_shaped's reward R_env + beta_t R_T
 
-`forward` is the offline objective that `lerobot-train --policy.type=magic` optimises (Teacher, Muscle,
-Brain and both critics at once, the Teacher on its own faster step size); `select_action` runs
-Eye -> Brain -> Muscle once per segment and serves the segment's steps from a queue.
+`forward` is the Learner's objective (learner/objective.py, shared with the online game) on a LeRobot
+batch of demos plus the Teacher's loss, what `lerobot-train --policy.type=magic` and `magic-train`
+optimise (the Teacher on its own faster step size); `select_action` runs Eye -> Brain -> Muscle once
+per segment and serves its first n_action_steps from a queue.
 """
 
 from __future__ import annotations
@@ -14,24 +15,22 @@ from __future__ import annotations
 from collections import deque
 
 import torch
-from torch import Tensor
+from torch import Tensor, nn
 
 from lerobot.policies.pretrained import PreTrainedPolicy
 
-from lerobot_magic.coupling import CouplingInputs, coupling_beta
-from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_STATE, OBS_TCP_POSE
+from lerobot_magic.envs.maniskill import OBS_ENV_STATE, OBS_STATE, OBS_TCP_POSE
 from lerobot_magic.learner.brain import Brain
-from lerobot_magic.learner.critics import DualCritic, segment_return, td_loss, td_target
+from lerobot_magic.learner.critics import DualCritic
 from lerobot_magic.learner.eye import Eye
 from lerobot_magic.learner.muscle import Muscle
+from lerobot_magic.learner.objective import LearnerObjective, SegmentBatch, learner_loss, teacher_loss
 from lerobot_magic.observation import feature_dim, observation_features
-from lerobot_magic.segments import actions_to_segment, segment_to_actions, subgoal_of
+from lerobot_magic.segments import segment_to_actions
 from lerobot_magic.teacher.reward_field import Teacher, TeacherWeights
+from lerobot_magic.teacher.signal import LearnedTeacher
 
 from .configuration_magic import MagicConfig
-
-REWARD = "next.reward"
-
 
 class MagicPolicy(PreTrainedPolicy):
     config_class = MagicConfig
@@ -57,7 +56,7 @@ class MagicPolicy(PreTrainedPolicy):
         self.critic = DualCritic(c.feature_dim, c.hidden_dim)
         self.teacher = Teacher(
             obs_dim, c.horizon, c.hidden_dim, c.teacher_state_dim, c.position_scale,
-            TeacherWeights(c.lambda_ebm, c.lambda_fm, c.reward_clip, c.teacher_negatives), c.num_layers,
+            teacher_weights(c), c.num_layers,
         )
         # Learner updates so far: drives the coupling's warm-up and is saved with the weights.
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
@@ -66,10 +65,26 @@ class MagicPolicy(PreTrainedPolicy):
     # ------------------------------------------------------------------ LeRobot contract
     def get_optim_params(self) -> list[dict]:
         """Two timescales: the Teacher on alpha^T = teacher_lr, the Learner on alpha^L = optimizer_lr."""
-        teacher = list(self.teacher.parameters())
-        teacher_ids = {id(p) for p in teacher}
-        learner = [p for p in self.parameters() if p.requires_grad and id(p) not in teacher_ids]
-        return [{"params": learner}, {"params": teacher, "lr": self.config.teacher_lr}]
+        return [{"params": self.learner_parameters()},
+                {"params": list(self.teacher.parameters()), "lr": self.config.teacher_lr}]
+
+    def learner_parameters(self) -> list[nn.Parameter]:
+        """Eye, Brain, Muscle and critics: every trainable parameter that is not the Teacher's."""
+        teacher_ids = {id(p) for p in self.teacher.parameters()}
+        return [p for p in self.parameters() if p.requires_grad and id(p) not in teacher_ids]
+
+    # Config fields that shape the weights: a config a run switches to must keep them.
+    ARCHITECTURE = ("horizon", "eye_backbone", "feature_dim", "hidden_dim", "num_layers", "teacher_state_dim",
+                    "env_state_layout", "state_columns", "input_features", "output_features")
+
+    def use_config(self, config: MagicConfig) -> None:
+        """Train on from here with `config` (a preset's coupling, Teacher heads, warm-up, ...); the
+        Teacher's head weights follow it. Refuses a config that would need other weights."""
+        changed = [k for k in self.ARCHITECTURE if getattr(config, k) != getattr(self.config, k)]
+        if changed:
+            raise ValueError(f"use_config cannot change the architecture; {changed} differ from the checkpoint's")
+        self.config = config
+        self.teacher.weights = teacher_weights(config)
 
     def reset(self):
         self._action_queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
@@ -121,107 +136,36 @@ class MagicPolicy(PreTrainedPolicy):
     def teacher_obs_of(self, obs: dict[str, Tensor]) -> Tensor:
         return self.observation_features(obs)
 
-    def _at_time(self, batch: dict[str, Tensor], index: int) -> dict[str, Tensor]:
+    @property
+    def obs_keys(self) -> list[str]:
+        """The observation features the policy reads (the batch keys of SegmentBatch.obs)."""
         keys = [OBS_STATE, OBS_TCP_POSE, *self.config.camera_keys]
-        if self.config.has_env_state:
-            keys.append(OBS_ENV_STATE)
-        missing = [k for k in keys if k not in batch]
-        if missing:
-            raise KeyError(f"MAGIC batch lacks {missing}; it has {sorted(batch)}")
-        return {k: batch[k][:, index] for k in keys}
+        return [*keys, OBS_ENV_STATE] if self.config.has_env_state else keys
+
+    @property
+    def offline_objective(self) -> LearnerObjective:
+        return LearnerObjective(actor="bc", fit_muscle=True, critic_weight=self.config.critic_weight)
 
     # ------------------------------------------------------------------ offline objective
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        """The Learner's objective (learner/objective.py) on a LeRobot batch of demos, plus the Teacher's
+        loss on the same rows; get_optim_params gives the Teacher its own (faster) step size."""
         if reduction != "mean":
             # The InfoNCE and TD terms mix samples (in-batch negatives, shared targets), so a per-sample
             # loss for --sample_weighting would not mean what LeRobot assumes; say so instead of faking it.
             raise ValueError(f"MAGIC's forward supports reduction='mean' only (no --sample_weighting); got {reduction!r}")
         c = self.config
-        H = c.horizon
-        actions = batch[ACTION]
-        if actions.ndim != 3 or actions.shape[1] < len(c.action_delta_indices):
-            raise ValueError(f"{ACTION!r} must be (B, {len(c.action_delta_indices)}, 7): this segment, the next one "
-                             f"and the time-shifted negative; got {tuple(actions.shape)}")
-        obs_now, obs_next = self._at_time(batch, 0), self._at_time(batch, 1)
-        tcp_now = obs_now[OBS_TCP_POSE]
-        tau = actions_to_segment(actions[:, :H], tcp_now, c.position_scale)
-        B = tau.shape[0]
-        tau_shifted = actions_to_segment(actions[:, c.time_shift : c.time_shift + H], tcp_now, c.position_scale)
-        g = subgoal_of(tau)
-
-        both = {k: torch.cat([obs_now[k], obs_next[k]]) for k in obs_now}
-        s_now, s_next = self.eye(*self.eye_inputs(both)).split(B)
-
-        muscle_loss, muscle_info = self.muscle.loss(s_now, g, tcp_now, tau)
-        brain_loss, brain_info = self.brain.loss(s_now, g)
-        teacher_obs = self.teacher_obs_of(obs_now)
-        s_teacher = self.teacher.encoder(teacher_obs)
-        n_t = B if c.teacher_batch_size is None else min(B, c.teacher_batch_size)  # rows are i.i.d.: the first n_t
-        teacher_loss, teacher_info = self.teacher.loss_from_features(s_teacher[:n_t], tau[:n_t], tau_shifted[:n_t])
-
-        # Dual critic on segment transitions (s_t, g_t, sum_k gamma^k r_k, s_{t+H}, g_{t+H}); the Eye is
-        # trained by the generative losses only (stop-gradient into the critics, as in DrQ-style
-        # actor-critics). Offline the next subgoal is the demo's own (SARSA): the critics evaluate the
-        # demonstrator on its own data and never query subgoals the data does not support.
-        s_c, s_next_c = s_now.detach(), s_next.detach()
-        reward_is_pad = batch.get(f"{REWARD}_is_pad")  # rewards after the episode's end count 0
-        r_env = segment_return(batch[REWARD].reshape(B, -1)[:, :H], c.gamma,
-                               None if reward_is_pad is None else reward_is_pad[:, :H])
-        # An episode that ends inside the segment makes s_{t+H} padding. Recorded demos end on success,
-        # so that end is a termination (no bootstrap).
-        done = batch.get(f"{OBS_STATE}_is_pad", torch.zeros(B, 2, dtype=torch.bool, device=tau.device))[:, 1]
-        with torch.no_grad():
-            r_teacher = self.teacher.reward_from_features(s_teacher, tau)
-            g_next = subgoal_of(actions_to_segment(actions[:, H : 2 * H], obs_next[OBS_TCP_POSE], c.position_scale))
-            gamma_h = c.gamma**H
-            target_task = td_target(r_env, done, self.critic.q_task_target(s_next_c, g_next), gamma_h)
-        beta, coupling_info = self.coupling_weights(s_c, g, tcp_now, teacher_obs, r_teacher)
-        with torch.no_grad():
-            target_shaped = td_target(r_env + beta * r_teacher, done, self.critic.q_shaped_target(s_next_c, g_next), gamma_h)
-        q_task = self.critic.q_task(s_c, g)
-        q_shaped = self.critic.q_shaped(s_c, g)
-        q_task_loss, q_shaped_loss = td_loss(q_task, target_task), td_loss(q_shaped, target_shaped)
-        critic_loss = c.critic_weight * (q_task_loss + q_shaped_loss)
-
-        loss = muscle_loss + brain_loss + teacher_loss + critic_loss
-        info = {
-            **{f"teacher/{k}": v for k, v in teacher_info.items()},
-            **{f"muscle/{k}": v for k, v in muscle_info.items()},
-            **{f"brain/{k}": v for k, v in brain_info.items()},
-            "critic/q_task_loss": q_task_loss.item(),
-            "critic/q_shaped_loss": q_shaped_loss.item(),
-            "critic/q_task_mean": q_task.mean().item(),
-            "critic/q_shaped_mean": q_shaped.mean().item(),
-            "critic/teacher_reward_mean": r_teacher.mean().item(),
-            **{f"coupling/{k}": v for k, v in coupling_info.items()},
-        }
-        return loss, info
+        segments = SegmentBatch.from_lerobot(batch, self.obs_keys, c.horizon, c.time_shift, c.gamma, c.position_scale)
+        loss, info = learner_loss(self, segments, self.offline_objective, LearnedTeacher(self.teacher),
+                                  step=int(self.num_updates.item()))
+        t_loss, t_info = teacher_loss(self, segments, rows=c.teacher_batch_size)
+        return loss + t_loss, {**t_info, **info}
 
     def encode(self, obs: dict[str, Tensor]) -> Tensor:
         """s_t = Eye(observation) for a normalised (B, ...) observation batch."""
         return self.eye(*self.eye_inputs(obs))
 
-    def coupling_weights(self, s: Tensor, g: Tensor, tcp_pose: Tensor, teacher_obs: Tensor,
-                         r_teacher: Tensor, step: int | None = None, direction_fn=None) -> tuple[Tensor, dict]:
-        """beta_t per sample, from the configured coupling, at the Learner's (s, g).
 
-        `step` is the Learner update count that drives the warm-up (offline: `num_updates`; the online
-        game passes its own count, so the game warms up afresh). `direction_fn(tau) -> v~_T` replaces
-        the learned Teacher's direction (the oracle Teacher, A4).
-        """
-        c = self.config
-        step = int(self.num_updates.item()) if step is None else step
-        if direction_fn is None:
-            direction_fn = lambda tau: self.teacher.direction(teacher_obs, tau)  # noqa: E731
-        inputs = CouplingInputs(teacher_reward=r_teacher, subgoal=g)
-        if c.coupling in ("agreement", "advantage") and step >= c.warmup_steps:
-            v_t, _ = self.muscle.pullback(s, g, tcp_pose, direction_fn, num_steps=c.coupling_flow_steps)
-            inputs.teacher_direction = v_t
-            inputs.grad_q_task = self.critic.task_value_gradient(s, g)
-            inputs.q_task = lambda g_: self.critic.q_task(s, g_).min(0).values
-        beta = coupling_beta(
-            c.coupling, inputs, step=step, warmup_steps=c.warmup_steps, beta_0=c.beta_0,
-            threshold=c.coupling_threshold, step_size=c.coupling_step_size, temperature=c.coupling_temperature,
-            beta_fixed=c.beta_fixed,
-        )
-        return beta, {"beta_mean": beta.mean().item(), "beta_std": beta.std().item() if beta.numel() > 1 else 0.0}
+def teacher_weights(config: MagicConfig) -> TeacherWeights:
+    """The Teacher's loss and reward weights of a config (lambda_EBM, lambda_FM, R_max, negatives)."""
+    return TeacherWeights(config.lambda_ebm, config.lambda_fm, config.reward_clip, config.teacher_negatives)

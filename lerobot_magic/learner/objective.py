@@ -1,0 +1,265 @@
+"""The Learner's objective, one for offline training and the online game.
+
+`MagicPolicy.forward` (lerobot-train, magic-train) and `Players.learner_update` (magic-finetune) both
+turn their data into a `SegmentBatch` and call `learner_loss`; the Teacher's InfoNCE + FM loss is
+`teacher_loss` on a batch of expert rows. What differs between the two is data, not code:
+
+                       offline (a LeRobot batch of demos)       online (replay rows: D_E + online buffer)
+  next subgoal g'      the demo's own next segment (SARSA)      a Brain sample at s' (on-policy)
+  actor                "bc": flow matching on expert rows       "critic": ISFM weighted by Q_shaped, or "bc"
+  Teacher signal       learned                                  learned / oracle / none (presets)
+  Teacher update       summed into the loss, its own lr group   N_T steps on D_E with its own optimiser
+
+One discount rule: a segment's return is sum_k gamma^k r_k over the steps it executed, and it
+bootstraps with gamma^(steps executed) unless the episode terminated inside it (a time-out still
+bootstraps). A reward (success) ends the segment, as the game's env ends the episode there.
+Every loss term returns `(loss, info)` and the metric names are the same offline and online.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+from torch import Tensor
+
+from lerobot_magic.coupling import CouplingInputs, coupling_beta
+from lerobot_magic.envs.maniskill import ACTION, OBS_TCP_POSE
+from lerobot_magic.learner.brain import importance_weights
+from lerobot_magic.learner.critics import td_loss
+from lerobot_magic.segments import actions_to_segment, subgoal_of
+from lerobot_magic.teacher.signal import TeacherSignal
+
+ACTORS = ("bc", "critic")
+REWARD = "next.reward"
+
+
+@dataclass
+class SegmentBatch:
+    """B segment transitions: a decision at `obs`, the segment that ran, and what followed it."""
+
+    obs: dict[str, Tensor]  # normalised policy inputs at the decision
+    next_obs: dict[str, Tensor]  # normalised policy inputs after the executed steps
+    tau: Tensor  # (B, H, 10) the executed segment, relative to obs's TCP (segment encoding)
+    subgoal: Tensor  # (B, 10) the g the critics score (the Brain's own, or the segment's last pose)
+    reward: Tensor  # (B,) sum_k gamma^k r_k over the executed steps
+    num_steps: Tensor  # (B,) env steps executed
+    terminated: Tensor  # (B,) bool: the episode ended inside the segment (no bootstrap)
+    expert: Tensor  # (B,) bool: an expert's segment (demo, takeover, label): BC and Teacher positives
+    tau_shifted: Tensor | None = None  # (B, H, 10) the segment time_shift steps later (Teacher negative)
+    tau_expert: Tensor | None = None  # (B, H, 10) the expert's segment from the same state (oracle Teacher)
+    next_subgoal: Tensor | None = None  # (B, 10) the subgoal taken at next_obs; None: the Brain samples one
+
+    def __len__(self) -> int:
+        return self.reward.shape[0]
+
+    def rows(self, mask: Tensor) -> "SegmentBatch":
+        """The sub-batch of the rows where `mask` (B,) is set."""
+        pick = lambda x: None if x is None else x[mask]  # noqa: E731
+        return SegmentBatch(obs={k: v[mask] for k, v in self.obs.items()},
+                            next_obs={k: v[mask] for k, v in self.next_obs.items()},
+                            tau=self.tau[mask], subgoal=self.subgoal[mask], reward=self.reward[mask],
+                            num_steps=self.num_steps[mask], terminated=self.terminated[mask],
+                            expert=self.expert[mask], tau_shifted=pick(self.tau_shifted),
+                            tau_expert=pick(self.tau_expert), next_subgoal=pick(self.next_subgoal))
+
+    # ------------------------------------------------------------------ adapters
+    @classmethod
+    def from_lerobot(cls, batch: dict[str, Tensor], obs_keys: list[str], horizon: int, time_shift: int,
+                     gamma: float, position_scale: float) -> "SegmentBatch":
+        """A LeRobot training batch (observations at delta indices [0, H], actions at [0, 2H), rewards at
+        [0, H), with `_is_pad` masks) of expert demos."""
+        H = horizon
+        missing = [k for k in [*obs_keys, ACTION, REWARD] if k not in batch]
+        if missing:
+            raise KeyError(f"MAGIC batch lacks {missing}; it has {sorted(batch)}")
+        actions = batch[ACTION]
+        if actions.ndim != 3 or actions.shape[1] < 2 * H:
+            raise ValueError(f"{ACTION!r} must be (B, {2 * H}, 7): this segment, the next one and the "
+                             f"time-shifted negative; got {tuple(actions.shape)}")
+        obs = {k: batch[k][:, 0] for k in obs_keys}
+        next_obs = {k: batch[k][:, 1] for k in obs_keys}
+        B = actions.shape[0]
+        tcp, tcp_next = obs[OBS_TCP_POSE], next_obs[OBS_TCP_POSE]
+        tau = actions_to_segment(actions[:, :H], tcp, position_scale)
+        rewards = batch[REWARD].reshape(B, -1)[:, :H]
+        reward_pad = batch.get(f"{REWARD}_is_pad")
+        reward_pad = torch.zeros_like(rewards, dtype=torch.bool) if reward_pad is None else reward_pad[:, :H]
+        reward, num_steps, terminated = segment_outcome(rewards, reward_pad, gamma)
+        return cls(obs=obs, next_obs=next_obs, tau=tau, subgoal=subgoal_of(tau), reward=reward,
+                   num_steps=num_steps, terminated=terminated, expert=torch.ones(B, dtype=torch.bool, device=tau.device),
+                   tau_shifted=actions_to_segment(actions[:, time_shift : time_shift + H], tcp, position_scale),
+                   tau_expert=tau,
+                   next_subgoal=subgoal_of(actions_to_segment(actions[:, H : 2 * H], tcp_next, position_scale)))
+
+    @classmethod
+    def from_replay(cls, rows: dict[str, Tensor], normalise: Callable[[dict[str, Tensor], str], dict[str, Tensor]]
+                    ) -> "SegmentBatch":
+        """Replay rows (game/replay.py's layout); `normalise(rows, prefix)` gives the policy inputs of the
+        raw observations under `prefix` ("obs/" or "next_obs/")."""
+        return cls(obs=normalise(rows, "obs/"), next_obs=normalise(rows, "next_obs/"), tau=rows["tau"],
+                   subgoal=rows["subgoal"], reward=rows["reward"], num_steps=rows["num_steps"],
+                   terminated=rows["terminated"], expert=rows["expert"], tau_shifted=rows.get("tau_shifted"),
+                   tau_expert=rows.get("tau_expert"))
+
+
+def segment_outcome(step_rewards: Tensor, is_pad: Tensor, gamma: float) -> tuple[Tensor, Tensor, Tensor]:
+    """(return, steps executed, terminated) of segments from their per-step rewards (B, H).
+
+    A reward is the success signal (R_env sparse, as every MAGIC dataset and the game record it): the
+    segment ends on its first rewarded step, which terminates the episode. Padded steps (after the
+    episode's last frame) were never executed; an episode that ends inside the window without a reward
+    was cut by its time limit and bootstraps.
+    """
+    executed = ~is_pad
+    rewarded = (step_rewards != 0) & executed
+    terminated = rewarded.any(-1)
+    first = rewarded.float().argmax(-1)  # first rewarded step (0 when none)
+    num_steps = torch.where(terminated, first + 1, executed.sum(-1))
+    first_reward = step_rewards.gather(-1, first[:, None]).squeeze(-1)
+    reward = torch.where(terminated, gamma ** first.to(step_rewards.dtype) * first_reward,
+                         torch.zeros_like(first_reward))
+    return reward, num_steps, terminated
+
+
+def bootstrap_discount(num_steps: Tensor, terminated: Tensor, gamma: float) -> Tensor:
+    """gamma^(steps executed), 0 after a termination: the factor on Q(s', g') in every TD target."""
+    return gamma ** num_steps.to(torch.float32) * (~terminated.bool()).float()
+
+
+# ---------------------------------------------------------------------------- configuration
+@dataclass(frozen=True)
+class LearnerObjective:
+    """How the Learner learns from a SegmentBatch (built from MagicConfig offline, GameConfig online)."""
+
+    actor: str = "bc"  # "bc": flow matching on expert rows' subgoals; "critic": ISFM weighted by Q_shaped
+    actor_candidates: int = 4  # critic actor: Brain samples per state weighed against the row's subgoal
+    alpha: float = 1.0  # critic actor: entropy temperature (> 0, Proposition 1) ...
+    alpha_relative: bool = True  # ... in units of the batch's mean spread (std) of Q among a state's candidates
+    fit_muscle: bool = True  # keep fitting the Muscle to the expert rows' segments
+    critic_weight: float = 1.0  # weight of the TD losses
+
+    def __post_init__(self):
+        if self.actor not in ACTORS:
+            raise ValueError(f"actor must be one of {ACTORS}; got {self.actor!r}")
+        if self.alpha <= 0:
+            raise ValueError(f"alpha (entropy temperature) must be > 0 (Proposition 1); got {self.alpha}")
+
+
+# ---------------------------------------------------------------------------- the terms
+def coupling_weights(policy, s: Tensor, batch: SegmentBatch, teacher_obs: Tensor, r_teacher: Tensor,
+                     signal: TeacherSignal, step: int) -> tuple[Tensor, dict]:
+    """beta_t per row at the Learner's (s, g): the configured coupling of the Teacher's direction,
+    pulled back through the Muscle's Jacobian, against grad_g Q_task. `step` (Learner updates so far)
+    drives the warm-up."""
+    c = policy.config
+    g = batch.subgoal
+    inputs = CouplingInputs(teacher_reward=r_teacher, subgoal=g)
+    if c.coupling in ("agreement", "advantage") and step >= c.warmup_steps:
+        direction = lambda tau: signal.direction(teacher_obs, tau, batch.tau_expert)  # noqa: E731
+        v_t, _ = policy.muscle.pullback(s, g, batch.obs[OBS_TCP_POSE], direction, num_steps=c.coupling_flow_steps)
+        inputs.teacher_direction = v_t
+        inputs.grad_q_task = policy.critic.task_value_gradient(s, g)
+        inputs.q_task = lambda g_: policy.critic.q_task(s, g_).min(0).values
+    beta = coupling_beta(
+        c.coupling, inputs, step=step, warmup_steps=c.warmup_steps, beta_0=c.beta_0,
+        threshold=c.coupling_threshold, step_size=c.coupling_step_size, temperature=c.coupling_temperature,
+        beta_fixed=c.beta_fixed,
+    )
+    return beta, {"beta_mean": beta.mean().item(), "beta_std": beta.std().item() if beta.numel() > 1 else 0.0}
+
+
+def critic_loss(policy, batch: SegmentBatch, s: Tensor, s_next: Tensor, signal: TeacherSignal, step: int,
+                weight: float = 1.0) -> tuple[Tensor, dict]:
+    """TD losses of the dual critic: Q_task <- R_env, Q_shaped <- R_env + beta_t R_T. The critics see s
+    through a stop-gradient (the Eye learns from the generative losses, as in DrQ-style actor-critics)."""
+    p, c = policy, policy.config
+    s, s_next = s.detach(), s_next.detach()
+    teacher_obs = p.teacher_obs_of(batch.obs)
+    with torch.no_grad():
+        r_teacher = signal.reward(teacher_obs, batch.tau, batch.tau_expert)
+        g_next = batch.next_subgoal if batch.next_subgoal is not None else p.brain.sample(s_next)
+        discount = bootstrap_discount(batch.num_steps, batch.terminated, c.gamma)
+    beta, coupling_info = coupling_weights(p, s, batch, teacher_obs, r_teacher, signal, step)
+    with torch.no_grad():
+        target_task = batch.reward + discount * p.critic.q_task_target(s_next, g_next).min(0).values
+        target_shaped = (batch.reward + beta * r_teacher
+                         + discount * p.critic.q_shaped_target(s_next, g_next).min(0).values)
+    q_task, q_shaped = p.critic.q_task(s, batch.subgoal), p.critic.q_shaped(s, batch.subgoal)
+    q_task_loss, q_shaped_loss = td_loss(q_task, target_task), td_loss(q_shaped, target_shaped)
+    info = {
+        "critic/q_task_loss": q_task_loss.item(), "critic/q_shaped_loss": q_shaped_loss.item(),
+        "critic/q_task_mean": q_task.mean().item(), "critic/q_shaped_mean": q_shaped.mean().item(),
+        "teacher/reward_mean": r_teacher.mean().item(),
+        **{f"coupling/{k}": v for k, v in coupling_info.items()},
+    }
+    return weight * (q_task_loss + q_shaped_loss), info
+
+
+def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjective) -> tuple[Tensor, dict]:
+    """The Brain's loss. "bc": flow matching on the expert rows' subgoals (offline, every row).
+    "critic": importance-sampling flow matching over the row's subgoal and M Brain samples, weighted
+    by softmax(Q_shaped / alpha) (DESIGN.md)."""
+    p = policy
+    if objective.actor == "bc":
+        expert = batch.expert
+        if not expert.any():
+            return s.sum() * 0, {"brain/loss": 0.0}
+        loss, _ = p.brain.loss(s[expert], batch.subgoal[expert])
+        return loss, {"brain/loss": loss.item()}
+    B, M = len(batch), objective.actor_candidates
+    s_c = s.detach()
+    with torch.no_grad():
+        samples = p.brain.sample(s_c.repeat_interleave(M, 0)).view(B, M, -1)
+        candidates = torch.cat([batch.subgoal[:, None], samples], 1)  # (B, M + 1, 10)
+        s_rep = s_c[:, None].expand(B, M + 1, s_c.shape[-1]).reshape(B * (M + 1), -1)
+        q_cand = p.critic.q_shaped(s_rep, candidates.reshape(B * (M + 1), -1)).min(0).values.view(B, M + 1)
+        # alpha in units of the batch's typical spread of Q among a state's candidates (DESIGN.md): still
+        # softmax(Q / alpha') with alpha' > 0, but meaningful whatever Q's scale.
+        q_scale = q_cand.std(1).mean().clamp_min(1e-6) if objective.alpha_relative else 1.0
+        weights = importance_weights(q_cand, objective.alpha * q_scale)
+    loss, _ = p.brain.loss(s.repeat_interleave(M + 1, 0), candidates.reshape(B * (M + 1), -1), weights.reshape(-1))
+    # Effective sample size of the weights per state, as a share of M + 1: 1 = uniform (plain
+    # self-imitation), 1 / (M + 1) = one candidate takes all (greedy).
+    ess = (weights.sum(1).pow(2) / weights.pow(2).sum(1)).mean().item() / (M + 1)
+    q_spread = (q_cand.max(1).values - q_cand.min(1).values).mean().item()
+    return loss, {"brain/loss": loss.item(), "brain/weights_ess": ess, "brain/q_spread": q_spread}
+
+
+def muscle_loss(policy, batch: SegmentBatch, s: Tensor) -> tuple[Tensor, dict]:
+    """Conditional flow matching of the Muscle on the expert rows' segments (their own subgoals)."""
+    expert = batch.expert
+    if not expert.any():
+        return s.sum() * 0, {"muscle/loss": 0.0}
+    tau = batch.tau[expert]
+    loss, _ = policy.muscle.loss(s[expert], subgoal_of(tau), batch.obs[OBS_TCP_POSE][expert], tau)
+    return loss, {"muscle/loss": loss.item()}
+
+
+def learner_loss(policy, batch: SegmentBatch, objective: LearnerObjective, signal: TeacherSignal,
+                 step: int) -> tuple[Tensor, dict]:
+    """The Learner's loss (Eye, Brain, Muscle, dual critic) on one SegmentBatch."""
+    B = len(batch)
+    s, s_next = policy.encode({k: torch.cat([batch.obs[k], batch.next_obs[k]]) for k in batch.obs}).split(B)
+    terms = [critic_loss(policy, batch, s, s_next, signal, step, objective.critic_weight),
+             actor_loss(policy, batch, s, objective)]
+    if objective.fit_muscle:
+        terms.append(muscle_loss(policy, batch, s))
+    loss = sum(term for term, _ in terms)
+    info = {k: v for _, term_info in terms for k, v in term_info.items()}
+    return loss, info
+
+
+def teacher_loss(policy, batch: SegmentBatch, rows: int | None = None,
+                 extra_negatives: Tensor | None = None) -> tuple[Tensor, dict]:
+    """The Teacher's InfoNCE (K structured negatives, plus `extra_negatives` (B, L, H, 10) when given)
+    and FM losses on the expert segments of `batch`; `rows` keeps the first rows only (rows are i.i.d.)."""
+    if batch.tau_shifted is None:
+        raise ValueError("the Teacher's loss needs the time-shifted segments (tau_shifted)")
+    n = len(batch) if rows is None else min(len(batch), rows)
+    obs = {k: v[:n] for k, v in batch.obs.items()}
+    features = policy.teacher.encoder(policy.teacher_obs_of(obs))
+    loss, info = policy.teacher.loss_from_features(features, batch.tau[:n], batch.tau_shifted[:n],
+                                                   None if extra_negatives is None else extra_negatives[:n])
+    return loss, {f"teacher/{k}": v for k, v in info.items()}

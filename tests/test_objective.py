@@ -1,0 +1,176 @@
+"""The Learner's objective shared by offline training and the game: hand-built batches, then the two
+adapters on the shipped demos, then the same metric names on both sides."""
+
+import copy
+import dataclasses
+
+import pytest
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.policies.factory import make_policy, make_pre_post_processors
+
+from conftest import TINY_POLICY
+from lerobot_magic.data.in_memory import InMemoryBatches
+from lerobot_magic.game.config import GameConfig
+from lerobot_magic.game.players import Players
+from lerobot_magic.game.presets import build_configs
+from lerobot_magic.game.replay import demo_transitions
+from lerobot_magic.learner.objective import (LearnerObjective, SegmentBatch, bootstrap_discount, critic_loss,
+                                             learner_loss, segment_outcome)
+from lerobot_magic.teacher.signal import NoTeacher, OracleTeacher, teacher_signal
+from lerobot_policy_magic import MagicConfig
+
+
+@pytest.fixture(scope="module")
+def tiny(state_dataset_root):
+    torch.manual_seed(0)
+    meta = LeRobotDatasetMetadata("local/pickcube_state", root=state_dataset_root)
+    cfg = MagicConfig(**TINY_POLICY)
+    policy = make_policy(cfg, ds_meta=meta)
+    pre, _ = make_pre_post_processors(cfg, dataset_stats=meta.stats)
+    return policy, pre
+
+
+def hand_batch(policy, B=4, H=16, **fields):
+    """B rows of normalised-looking observations and random segments in the policy's feature layout."""
+    obs = {k: torch.randn(B, *policy.config.input_features[k].shape) for k in policy.obs_keys}
+    nxt = {k: torch.randn_like(v) for k, v in obs.items()}
+    tau = torch.randn(B, H, 10) * 0.1
+    values = dict(obs=obs, next_obs=nxt, tau=tau, subgoal=tau[:, -1], reward=torch.zeros(B),
+                  num_steps=torch.full((B,), H), terminated=torch.zeros(B, dtype=torch.bool),
+                  expert=torch.ones(B, dtype=torch.bool), tau_shifted=tau.roll(1, 1), tau_expert=tau)
+    values.update(fields)
+    return SegmentBatch(**values)
+
+
+class Constant(torch.nn.Module):
+    """A twin critic whose two heads answer `value` everywhere."""
+
+    def __init__(self, value: float):
+        super().__init__()
+        self.value = torch.nn.Parameter(torch.tensor(value))
+
+    def forward(self, s, g):
+        return self.value.expand(2, s.shape[0])
+
+
+# ---------------------------------------------------------------------------- one discount rule
+def test_a_reward_ends_the_segment_and_padding_was_never_executed():
+    rewards = torch.tensor([[0.0, 0.0, 1.0, 1.0], [0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [2.0, 0.0, 0.0, 0.0]])
+    pad = torch.tensor([[False] * 4, [False] * 4, [False, False, True, True], [False] * 4])
+    reward, steps, terminated = segment_outcome(rewards, pad, gamma=0.5)
+    assert reward.tolist() == [0.25, 0.0, 0.0, 2.0]  # gamma^k r_k of the first rewarded step only
+    assert steps.tolist() == [3, 4, 2, 1] and terminated.tolist() == [True, False, False, True]
+    # a reward on a padded step (LeRobot repeats the last frame there) was never collected
+    _, steps, terminated = segment_outcome(torch.tensor([[0.0, 0.0, 1.0]]), torch.tensor([[False, False, True]]), 0.5)
+    assert steps.tolist() == [2] and not terminated.any()
+    discount = bootstrap_discount(torch.tensor([3, 4, 2]), torch.tensor([True, False, False]), gamma=0.5)
+    assert discount.tolist() == [0.0, 0.0625, 0.25]  # gamma^(steps executed); a time-out still bootstraps
+
+
+def test_td_targets_follow_the_rule(tiny):
+    policy, _ = tiny
+    B = 4
+    batch = hand_batch(policy, B, reward=torch.tensor([1.0, 0.0, 0.0, 0.5]), num_steps=torch.tensor([3, 16, 8, 16]),
+                       terminated=torch.tensor([True, False, False, False]))
+    policy = copy.deepcopy(policy)
+    for name, value in (("q_task_target", 2.0), ("q_shaped_target", 2.0), ("q_task", 0.0), ("q_shaped", 0.0)):
+        setattr(policy.critic, name, Constant(value))  # constant critics: the targets are r + discount * 2
+    s = torch.randn(B, policy.config.feature_dim)
+    loss, info = critic_loss(policy, batch, s, s, NoTeacher(), step=0)
+    gamma = policy.config.gamma
+    expected = torch.tensor([1.0, 2 * gamma**16, 2 * gamma**8, 0.5 + 2 * gamma**16])
+    # td_loss sums the twins' mean squared errors; both critics see the same target without a Teacher
+    assert info["critic/q_task_loss"] == pytest.approx(2 * expected.pow(2).mean().item(), rel=1e-5)
+    assert info["critic/q_shaped_loss"] == pytest.approx(info["critic/q_task_loss"], rel=1e-6)
+    assert info["teacher/reward_mean"] == 0.0 and loss.item() == pytest.approx(2 * info["critic/q_task_loss"], rel=1e-5)
+
+
+def test_only_expert_rows_teach_the_brain_and_the_muscle(tiny):
+    policy, _ = tiny
+    batch = hand_batch(policy, expert=torch.zeros(4, dtype=torch.bool))
+    policy.zero_grad(set_to_none=True)
+    loss, info = learner_loss(policy, batch, LearnerObjective(actor="bc"), NoTeacher(), step=0)
+    assert info["brain/loss"] == 0.0 and info["muscle/loss"] == 0.0
+    loss.backward()
+    assert all(p.grad is None or not p.grad.any() for p in [*policy.brain.parameters(), *policy.muscle.parameters()])
+    assert any(p.grad is not None and p.grad.any() for p in policy.critic.q_task.parameters())
+    policy.zero_grad(set_to_none=True)
+    _, info = learner_loss(policy, hand_batch(policy), LearnerObjective(actor="critic"), NoTeacher(), step=0)
+    assert info["brain/loss"] > 0 and 0.0 < info["brain/weights_ess"] <= 1.0 and info["brain/q_spread"] >= 0.0
+    with pytest.raises(ValueError, match="actor must be one of"):
+        LearnerObjective(actor="greedy")
+
+
+def test_teacher_signals():
+    tau, other = torch.randn(3, 16, 10), torch.randn(3, 16, 10)
+    oracle = OracleTeacher(reward_clip=5.0)
+    assert oracle.reward(None, tau, tau).abs().max() == 0 and oracle.reward(None, other, tau).lt(0).all()
+    assert torch.equal(oracle.direction(None, other, tau), tau - other)
+    with pytest.raises(ValueError, match="tau_expert"):
+        oracle.reward(None, tau, None)
+    assert NoTeacher().reward(None, tau).abs().sum() == 0 and NoTeacher().direction(None, tau).abs().sum() == 0
+    with pytest.raises(ValueError, match="unknown Teacher signal 'scripted'"):
+        teacher_signal("scripted", None)
+
+
+# ---------------------------------------------------------------------------- offline and online agree
+def lerobot_delta_indices(policy) -> dict[str, list[int]]:
+    """What lerobot-train loads per sample for this policy (resolve_delta_timestamps, in frames)."""
+    c = policy.config
+    return {**{k: c.observation_delta_indices for k in policy.obs_keys}, "action": c.action_delta_indices,
+            "next.reward": c.reward_delta_indices}
+
+
+def test_lerobot_batches_and_replay_rows_are_the_same_transitions(tiny, state_dataset_root):
+    policy, _ = tiny
+    c = policy.config
+    dataset = LeRobotDataset("local/pickcube_state", root=state_dataset_root)
+    delta = lerobot_delta_indices(policy)
+    frames = torch.arange(len(dataset))
+    offline = SegmentBatch.from_lerobot(InMemoryBatches(dataset, delta).batch(frames), policy.obs_keys, c.horizon,
+                                        c.time_shift, c.gamma, c.position_scale)
+    rows = demo_transitions(state_dataset_root, "local/pickcube_state", c.horizon, c.time_shift, c.gamma,
+                            c.position_scale, policy.obs_keys)
+    online = SegmentBatch.from_replay(rows, lambda r, prefix: {k[len(prefix):]: v for k, v in r.items()
+                                                               if k.startswith(prefix)})
+    assert offline.terminated.any() and (~offline.terminated).any()
+    for name in ("reward", "num_steps", "terminated", "expert"):
+        assert torch.equal(getattr(offline, name), getattr(online, name)), name
+    for name in ("tau", "tau_shifted", "subgoal"):
+        torch.testing.assert_close(getattr(offline, name), getattr(online, name), msg=name)
+    open_rows = ~offline.terminated  # a terminated row never bootstraps, so its next state is not read
+    for key in policy.obs_keys:
+        assert torch.equal(offline.next_obs[key][open_rows], online.next_obs[key][open_rows]), key
+
+
+def test_offline_and_online_log_the_same_names(tiny, state_dataset_root):
+    policy, pre = tiny
+    c = policy.config
+    dataset = LeRobotDataset("local/pickcube_state", root=state_dataset_root)
+    delta = lerobot_delta_indices(policy)
+    batches = InMemoryBatches(dataset, delta, preprocessor=pre)
+    _, offline = policy.forward(batches.sample(8, torch.Generator().manual_seed(0)))
+    rows = demo_transitions(state_dataset_root, "local/pickcube_state", c.horizon, c.time_shift, c.gamma,
+                            c.position_scale, policy.obs_keys)
+    players = Players(policy, pre, GameConfig(actor="bc", learner_negatives=False))
+    sample = {k: v[:8] for k, v in rows.items()}
+    online = players.learner_update(sample) | players.teacher_update(sample)
+    assert set(offline) == set(online) - {"learner/grad_norm", "learner/lr", "teacher/lr"}
+
+
+# ---------------------------------------------------------------------------- presets build configs
+def test_presets_build_new_configs_and_keep_the_architecture(tiny):
+    policy, _ = tiny
+    game, config = GameConfig(preset="A1", warmup_steps=7), policy.config
+    built_game, built, description = build_configs(game, config)
+    assert (built.coupling, built_game.teacher, built.warmup_steps) == ("none", "none", 7) and "no Teacher" in description
+    assert (config.coupling, game.teacher) == ("agreement", "learned")  # the inputs are left as they were
+    _, a3, _ = build_configs(GameConfig(preset="A3"), config)
+    policy.use_config(a3)
+    assert policy.teacher.weights.lambda_ebm == 0.0 and policy.config is a3
+    policy.use_config(config)
+    with pytest.raises(ValueError, match="architecture.*hidden_dim"):
+        policy.use_config(dataclasses.replace(config, hidden_dim=64))
+    with pytest.raises(ValueError, match="unknown preset"):
+        build_configs(GameConfig(preset="A8"), config)
