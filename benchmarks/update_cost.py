@@ -8,7 +8,9 @@ update (Gaussian tanh actor, twin Q with Polyak targets, learned entropy tempera
 observation width as input, its 10-D subgoal as action and the same hidden width and depth (3 x 256).
 The two are timed alternately, so machine load hits both alike; the figure is the ratio of medians.
 The coupling's share is the time of `objective.coupling_weights` (the Muscle VJP, grad_g Q_task, Teacher
-direction) inside MAGIC's forward. Writes `<results_dir>/<name>.json`.
+direction) inside MAGIC's forward. Beside the times, the floating-point operations of one update of
+each (torch's FlopCounterMode: matrix products, forward and backward) and their trainable parameters:
+the work a ratio of times cannot go below on any machine. Writes `<results_dir>/<name>.json`.
 """
 
 from __future__ import annotations
@@ -94,6 +96,14 @@ class SAC:
                     p_t.lerp_(p, tau)
 
 
+def count_flops(step) -> int:
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU], with_flops=True) as prof:
+        step()
+    return int(sum(event.flops for event in prof.key_averages() if event.flops))
+
+
 def main() -> None:
     cfg = draccus.parse(CostConfig)
     torch.set_num_threads(cfg.num_threads)
@@ -140,6 +150,12 @@ def main() -> None:
             magic_t.append(dt_magic)
             sac_t.append(dt_sac)
     coupling = coupling_time[cfg.warmup:]
+    # The work itself, independent of the machine: floating-point operations of one update (matrix
+    # products of forward and backward, as torch's profiler counts them; FlopCounterMode cannot watch
+    # the coupling's autograd.grad) and the trainable parameters each update touches.
+    magic_flops, sac_flops = count_flops(magic_step), count_flops(lambda: sac.update(*sac_batch))
+    magic_params = sum(p.numel() for p in policy.parameters() if p.requires_grad)
+    sac_params = sum(p.numel() for net in (sac.actor, sac.qf1, sac.qf2) for p in net.parameters())
     result = {
         "batch_size": cfg.batch_size, "num_threads": cfg.num_threads, "repeats": cfg.repeats,
         "hidden_dim": c.hidden_dim, "num_layers": c.num_layers, "obs_dim": obs_dim,
@@ -147,6 +163,9 @@ def main() -> None:
         "ratio": round(statistics.median(magic_t) / statistics.median(sac_t), 2),
         "coupling_ms": round(statistics.median(coupling) * 1000, 1),
         "coupling_share": round(statistics.median(coupling) / statistics.median(magic_t), 3),
+        "magic_gflop": round(magic_flops / 1e9, 3), "sac_gflop": round(sac_flops / 1e9, 3),
+        "flop_ratio": round(magic_flops / sac_flops, 2),
+        "magic_params": magic_params, "sac_params": sac_params,
         "teacher_batch_size": c.teacher_batch_size, "coupling_flow_steps": c.coupling_flow_steps,
         "muscle_flow_steps": c.muscle_flow_steps,
         "machine": f"{os.cpu_count()} CPU cores, no GPU",

@@ -240,8 +240,9 @@ def muscle_loss(policy, batch: SegmentBatch, s: Tensor) -> tuple[Tensor, dict]:
 def learner_loss(policy, batch: SegmentBatch, objective: LearnerObjective, signal: TeacherSignal,
                  step: int) -> tuple[Tensor, dict]:
     """The Learner's loss (Eye, Brain, Muscle, dual critic) on one SegmentBatch."""
-    B = len(batch)
-    s, s_next = policy.encode({k: torch.cat([batch.obs[k], batch.next_obs[k]]) for k in batch.obs}).split(B)
+    s = policy.encode(batch.obs)
+    with torch.no_grad():  # s' only feeds the critics' targets: no backward through the Eye for it
+        s_next = policy.encode(batch.next_obs)
     terms = [critic_loss(policy, batch, s, s_next, signal, step, objective.critic_weight),
              actor_loss(policy, batch, s, objective)]
     if objective.fit_muscle:
