@@ -29,8 +29,8 @@ demo: setup
 # Regenerate the small datasets shipped in datasets/ (see datasets/README.md).
 datasets: setup
 	rm -rf datasets/pickcube_state datasets/pickcube_rgb
-	$(VENV)/bin/magic-collect --task PickCube-v1 --num-demos 50 --obs state --output datasets/pickcube_state --repo-id local/pickcube_state --seed 0
-	$(VENV)/bin/magic-collect --task PickCube-v1 --num-demos 4 --obs rgb --output datasets/pickcube_rgb --repo-id local/pickcube_rgb --seed 0
+	$(VENV)/bin/magic-collect --task=PickCube-v1 --num_demos=50 --obs=state --output=datasets/pickcube_state --repo_id=local/pickcube_state --seed=0
+	$(VENV)/bin/magic-collect --task=PickCube-v1 --num_demos=4 --obs=rgb --output=datasets/pickcube_rgb --repo_id=local/pickcube_rgb --seed=0
 
 clean:
 	rm -rf $(VENV) $(VULKAN) outputs .pytest_cache

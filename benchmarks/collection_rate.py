@@ -1,8 +1,8 @@
 """Collect 100 expert demos for each of the nine tasks and report success and demos per minute.
 
-    .venv/bin/python benchmarks/collection_rate.py --num-demos 100 --workers 2 --obs state
+    .venv/bin/python benchmarks/collection_rate.py --num_demos=100 --workers=2 --obs=state
 
-Runs `magic-collect`'s machinery (`collect_demos`) task by task into `--output-root/<task>_<obs>`
+Runs `magic-collect`'s machinery (`collect_demos`) task by task into `--output_root/<task>_<obs>`
 (an existing complete dataset is reused, an interrupted one resumed), and writes
 `collection_rate.json` and `collection_rate.md` (the table in docs/EXPERTS.md) with, per task (a task whose
 dataset and figures exist from an earlier run is reported from that run):
@@ -14,14 +14,17 @@ dataset and figures exist from an earlier run is reported from that run):
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from lerobot_magic.envs.maniskill import TASKS
+from lerobot_magic.scripts.cli import parse_config, save_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,19 +36,22 @@ def episode_lengths(root: Path, repo_id: str) -> np.ndarray:
     return np.asarray(meta.episodes["length"])
 
 
-def main() -> None:
-    from lerobot_magic.envs.maniskill import TASKS
+@dataclass
+class CollectionRateConfig:
+    tasks: list[str] = field(default_factory=lambda: list(TASKS))
+    num_demos: int = 100
+    obs: str = "state"  # "state" or "rgb"
+    workers: int = 2
+    sim_backend: str = "cpu"  # "cpu" or "gpu"
+    num_envs: int = 1
+    output_root: Path = REPO_ROOT / "outputs" / "datasets"
+    progress: bool = True
 
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--tasks", nargs="+", default=list(TASKS))
-    p.add_argument("--num-demos", type=int, default=100)
-    p.add_argument("--obs", choices=("state", "rgb"), default="state")
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--sim-backend", choices=("cpu", "gpu"), default="cpu")
-    p.add_argument("--num-envs", type=int, default=1)
-    p.add_argument("--output-root", default=str(REPO_ROOT / "outputs" / "datasets"))
-    p.add_argument("--no-progress", action="store_true")
-    args = p.parse_args()
+
+def main() -> None:
+
+    args = parse_config(CollectionRateConfig, "benchmarks/collection_rate.py")
+    save_config(args, Path(args.output_root) / "collection_rate_config.json")
 
     from lerobot_magic.data.collection import CollectionPlan, collect_demos
     from lerobot_magic.data.recorder import read_collection_info
@@ -66,7 +72,7 @@ def main() -> None:
             continue
         summary = {}
         if not root.exists():
-            summary = collect_demos(plan, root, workers=args.workers, resume=True, progress=not args.no_progress)
+            summary = collect_demos(plan, root, workers=args.workers, resume=True, progress=args.progress)
         info = read_collection_info(root)
         lengths = episode_lengths(root, repo_id)
         row = {

@@ -14,8 +14,9 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-import draccus
 import torch
+
+from lerobot_magic.scripts.cli import parse_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -30,7 +31,7 @@ class VJPConfig:
 
 
 def main() -> None:
-    cfg = draccus.parse(VJPConfig)
+    cfg = parse_config(VJPConfig, "benchmarks/coupling_vjp.py")
     import lerobot_policy_magic  # noqa: F401
     from lerobot.policies.factory import make_pre_post_processors
     from lerobot_policy_magic import MagicPolicy

@@ -25,8 +25,9 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import draccus
 import numpy as np
+
+from lerobot_magic.scripts.cli import parse_config, save_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -139,7 +140,9 @@ def plot(report: dict, path: Path) -> None:
 
 
 def main() -> None:
-    report = run(draccus.parse(CurveConfig))
+    cfg = parse_config(CurveConfig, "benchmarks/demo_curve.py")
+    save_config(cfg, cfg.output_root / f"{cfg.name}_config.json")
+    report = run(cfg)
     print(json.dumps([{k: (v["mean"] if isinstance(v, dict) else v) for k, v in p.items()} for p in report["curve"]]))
 
 

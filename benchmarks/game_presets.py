@@ -1,43 +1,51 @@
 """The ablations of Section 3, measured: every preset plays the same game from the same offline checkpoint.
 
-    .venv/bin/python benchmarks/game_presets.py --checkpoint outputs/demo/train/checkpoints/last/pretrained_model \
-        --env-steps 10000 --eval-episodes 20
+    .venv/bin/python benchmarks/game_presets.py --checkpoint=outputs/demo/train/checkpoints/last/pretrained_model \
+        --env_steps=10000 --eval_episodes=20
 
 For each preset (and each `--seeds` seed) `magic-finetune`'s `run_game` starts from `--checkpoint`,
-plays `--env-steps` env steps of PickCube-v1 (sparse reward), and evaluates before, every
-`--eval-freq` steps and after, on the same unseen seeds for every preset. Writes per run
-`<output-root>/<preset>_s<seed>/` (metrics, curves, summary) and, in `--output-dir`,
+plays `--env_steps` env steps of PickCube-v1 (sparse reward), and evaluates before, every
+`--eval_freq` steps and after, on the same unseen seeds for every preset. Writes per run
+`<output_root>/<preset>_s<seed>/` (metrics, curves, summary) and, in `--output_dir`,
 `game_presets.json` and `game_presets.png` (success after the game per preset; eval curves).
 A run whose summary exists is reused, so an interrupted benchmark continues.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from lerobot_magic.game.presets import PRESETS
+from lerobot_magic.scripts.cli import parse_config, save_config
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
-def main() -> None:
-    from lerobot_magic.game.presets import PRESETS
+@dataclass
+class GamePresetsConfig:
+    checkpoint: Path | None = None  # offline pretrained_model folder (e.g. make demo's)
+    presets: list[str] = field(default_factory=lambda: list(PRESETS))
+    seeds: list[int] = field(default_factory=lambda: [0])
+    task: str = "PickCube-v1"
+    env_steps: int = 10_000
+    eval_episodes: int = 20
+    eval_freq: int = 2500
+    output_root: Path = Path("outputs/bench_game")
+    output_dir: Path = REPO_ROOT / "docs" / "results"
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--checkpoint", required=True, help="offline pretrained_model folder (e.g. make demo's)")
-    ap.add_argument("--presets", nargs="+", default=list(PRESETS))
-    ap.add_argument("--seeds", nargs="+", type=int, default=[0])
-    ap.add_argument("--task", default="PickCube-v1")
-    ap.add_argument("--env-steps", type=int, default=10_000)
-    ap.add_argument("--eval-episodes", type=int, default=20)
-    ap.add_argument("--eval-freq", type=int, default=2500)
-    ap.add_argument("--output-root", type=Path, default=Path("outputs/bench_game"))
-    ap.add_argument("--output-dir", type=Path, default=REPO_ROOT / "docs" / "results")
-    args = ap.parse_args()
+
+def main() -> None:
+
+    args = parse_config(GamePresetsConfig, "benchmarks/game_presets.py")
+    if args.checkpoint is None:
+        raise SystemExit("benchmarks/game_presets.py: --checkpoint=<offline pretrained_model folder> is required")
+    save_config(args, Path(args.output_root) / "game_presets_config.json")
 
     from lerobot_magic.game.config import GameConfig, GameEnvConfig, PolicySource
     from lerobot_magic.game.loop import run_game

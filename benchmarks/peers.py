@@ -29,8 +29,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import draccus
 import numpy as np
+
+from lerobot_magic.scripts.cli import parse_config, save_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -213,7 +214,9 @@ def plot(report: dict, path: Path) -> None:
 
 
 def main() -> None:
-    report = run(draccus.parse(PeersConfig))
+    cfg = parse_config(PeersConfig, "benchmarks/peers.py")
+    save_config(cfg, cfg.output_root / "peers_config.json")
+    report = run(cfg)
     print(json.dumps({m: {k: v["mean"] for k, v in r.items() if isinstance(v, dict)} for m, r in report["methods"].items()}))
 
 

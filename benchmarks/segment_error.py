@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/segment_error.py --checkpoint outputs/demo/train/checkpoints/last/pretrained_model
 
-Samples `--num-samples` frames of a LeRobotDataset and reports, as mean TCP-target position errors:
+Samples `--num_samples` frames of a LeRobotDataset and reports, as mean TCP-target position errors:
   brain_subgoal_cm   the Brain's sampled subgoal vs the demo's (last pose of the demo segment)
   muscle_cm          the Muscle's segment given the demo's subgoal vs the demo segment
   policy_step_cm     Eye -> Brain -> Muscle -> actions vs the demo actions, per step of the segment
@@ -12,25 +12,32 @@ Writes the figures to `--output` (JSON) next to the command that produced them.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
+from lerobot_magic.scripts.cli import parse_config
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
+@dataclass
+class SegmentErrorConfig:
+    checkpoint: Path | None = None  # a MAGIC pretrained_model folder
+    dataset_root: Path = REPO_ROOT / "datasets" / "pickcube_state"
+    repo_id: str = "local/pickcube_state"
+    num_samples: int = 256
+    seed: int = 0
+    output: Path | None = None  # results JSON (default: <checkpoint>/../segment_error.json)
+
+
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--checkpoint", required=True)
-    p.add_argument("--dataset-root", default=str(REPO_ROOT / "datasets" / "pickcube_state"))
-    p.add_argument("--repo-id", default="local/pickcube_state")
-    p.add_argument("--num-samples", type=int, default=256)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--output", default=None, help="results JSON (default: <checkpoint>/../segment_error.json)")
-    args = p.parse_args()
+    args = parse_config(SegmentErrorConfig, "benchmarks/segment_error.py")
+    if args.checkpoint is None:
+        raise SystemExit("benchmarks/segment_error.py: --checkpoint=<pretrained_model folder> is required")
 
     import lerobot_policy_magic  # noqa: F401
     from lerobot.datasets.factory import resolve_delta_timestamps

@@ -1,9 +1,9 @@
 """Is a Teacher trained on an imperfect teacher's demos measurably worse? (noisy-teacher experiments)
 
-    .venv/bin/python benchmarks/teacher_quality.py --task PickCube-v1 --num-demos 50 --steps 2000
+    .venv/bin/python benchmarks/teacher_quality.py --task=PickCube-v1 --num_demos=50 --steps=2000
 
-For each teacher variant (experts/variants.py) the script collects `--num-demos` demos with
-`magic-collect`'s machinery (seeds 0.., cached under `--work-dir`), trains the Teacher alone on them with
+For each teacher variant (experts/variants.py) the script collects `--num_demos` demos with
+`magic-collect`'s machinery (seeds 0.., cached under `--work_dir`), trains the Teacher alone on them with
 the policy's default configuration (same steps, batch and seeds for every variant), and scores it on
 held-out *clean* expert demos (seeds from 100000) against the four structured negatives:
 
@@ -13,20 +13,22 @@ held-out *clean* expert demos (seeds from 100000) against the four structured ne
   fm_loss           the FM head's flow-matching loss on the held-out expert segments (lower: the
                     Teacher's direction field models the true expert better)
 
-Every figure is the mean over `--train-seeds` training seeds, with the spread. Writes
-`teacher_quality.json` and `teacher_quality.png` to `--output-dir`.
+Every figure is the mean over `--train_seeds` training seeds, with the spread. Writes
+`teacher_quality.json` and `teacher_quality.png` to `--output_dir`.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from lerobot_magic.scripts.cli import parse_config, save_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 TEST_SEED = 100_000
@@ -172,19 +174,23 @@ def plot(results: dict, path: Path) -> None:
     plt.close(fig)
 
 
+@dataclass
+class TeacherQualityConfig:
+    task: str = "PickCube-v1"
+    variants: list[str] = field(default_factory=lambda: ["clean", "noisy_low", "noisy_high", "suboptimal", "adversarial"])
+    num_demos: int = 50
+    test_demos: int = 20
+    steps: int = 2000
+    batch_size: int = 128
+    train_seeds: int = 3
+    work_dir: Path = REPO_ROOT / "outputs" / "teacher_quality"
+    output_dir: Path | None = None  # default: the work dir
+    progress: bool = True
+
+
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", default="PickCube-v1")
-    p.add_argument("--variants", nargs="+", default=["clean", "noisy_low", "noisy_high", "suboptimal", "adversarial"])
-    p.add_argument("--num-demos", type=int, default=50)
-    p.add_argument("--test-demos", type=int, default=20)
-    p.add_argument("--steps", type=int, default=2000)
-    p.add_argument("--batch-size", type=int, default=128)
-    p.add_argument("--train-seeds", type=int, default=3)
-    p.add_argument("--work-dir", default=str(REPO_ROOT / "outputs" / "teacher_quality"))
-    p.add_argument("--output-dir", default=None, help="default: the work dir")
-    p.add_argument("--no-progress", action="store_true")
-    args = p.parse_args()
+    args = parse_config(TeacherQualityConfig, "benchmarks/teacher_quality.py")
+    save_config(args, Path(args.work_dir) / "teacher_quality_config.json")
 
     from tqdm import tqdm
 
@@ -198,7 +204,7 @@ def main() -> None:
     slug = args.task.split("-")[0].lower()
     config = MagicConfig()
     test_root = ensure_dataset(args.task, "clean", args.test_demos, TEST_SEED, work / f"{slug}_test_clean",
-                               not args.no_progress)
+                               args.progress)
     test_episodes = load_episodes(test_root, f"local/{test_root.name}")
     results = {"task": args.task, "num_demos": args.num_demos, "test_demos": args.test_demos, "steps": args.steps,
                "batch_size": args.batch_size, "train_seeds": args.train_seeds, "variants": {}}
@@ -206,14 +212,14 @@ def main() -> None:
     for variant in args.variants:
         # Training demos end at the first success for every variant: a noisy arm never comes to rest, so
         # "success held 5 more steps" would keep only the luckiest noisy demos (16 % of seeds, measured).
-        root = ensure_dataset(args.task, variant, args.num_demos, 0, work / f"{slug}_{variant}", not args.no_progress,
+        root = ensure_dataset(args.task, variant, args.num_demos, 0, work / f"{slug}_{variant}", args.progress,
                               hold_steps=0)
         train = SegmentSampler(load_episodes(root, f"local/{root.name}"), config.horizon, config.time_shift,
                                config.position_scale)
         # Held-out data is normalised with the training set's statistics, as a deployed policy would be.
         test = SegmentSampler(test_episodes, config.horizon, config.time_shift, config.position_scale, train.stats)
         runs = []
-        for seed in tqdm(range(args.train_seeds), desc=f"teacher on {variant}", disable=args.no_progress):
+        for seed in tqdm(range(args.train_seeds), desc=f"teacher on {variant}", disable=not args.progress):
             teacher = train_teacher(train, train.obs.shape[-1], args.steps, args.batch_size, seed)
             runs.append(score_teacher(teacher, test))
         results["variants"][variant] = {

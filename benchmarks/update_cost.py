@@ -22,12 +22,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import draccus
 import torch
 from torch import nn
 
 import lerobot_policy_magic  # noqa: F401
 from lerobot_policy_magic import MagicConfig
+
+from lerobot_magic.scripts.cli import parse_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -105,7 +106,7 @@ def count_flops(step) -> int:
 
 
 def main() -> None:
-    cfg = draccus.parse(CostConfig)
+    cfg = parse_config(CostConfig, "benchmarks/update_cost.py")
     torch.set_num_threads(cfg.num_threads)
     torch.manual_seed(0)
     cfg.policy.warmup_steps = 0  # the coupling decides from the first update: its full cost is timed

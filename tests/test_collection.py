@@ -87,8 +87,8 @@ def test_two_worker_processes_give_the_same_dataset(tmp_path, reference):
 def test_resume_after_kill_9(tmp_path, reference):
     """Kill the CLI at a random moment once it has completed a shard, resume, get the reference dataset."""
     root = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "lerobot_magic.scripts.collect", "--task", TASK, "--num-demos", "3",
-           "--shard-size", "1", "--output", str(root), "--repo-id", "local/ref", "--no-progress"]
+    cmd = [sys.executable, "-m", "lerobot_magic.scripts.collect", f"--task={TASK}", "--num_demos=3",
+           "--shard_size=1", f"--output={root}", "--repo_id=local/ref", "--progress=false"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     parts = parts_dir(root)
     deadline = time.time() + 120

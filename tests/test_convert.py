@@ -156,7 +156,7 @@ def test_converted_dataset_matches_magic_collect(recorded, converted):
 
 
 def test_cli_rgb_all_episodes_float64_input(recorded, tmp_path, capsys):
-    """--obs rgb renders the project's cameras from a state-only file; --no-only-success keeps the
+    """--obs=rgb renders the project's cameras from a state-only file; --only_success=false keeps the
     failed first trajectory, --max-episodes 1 stops there; float64 input is stored as float32."""
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
@@ -170,8 +170,8 @@ def test_cli_rgb_all_episodes_float64_input(recorded, tmp_path, capsys):
             _replace(h5, key, lambda a: a.astype(np.float64))
         recorded_actions = h5["traj_0/actions"][()]
     root = tmp_path / "ms_rgb"
-    convert_main(["maniskill", str(src / h5_path.name), "--output", str(root), "--repo-id", "local/ms_rgb", "--obs", "rgb",
-                  "--no-only-success", "--max-episodes", "1", "--no-progress"])
+    convert_main(["maniskill", f"--trajectory={src / h5_path.name}", f"--output={root}", "--repo_id=local/ms_rgb", "--obs=rgb",
+                  "--only_success=false", "--max_episodes=1", "--progress=false"])
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["demos"] == 1 and summary["frames"] == 3
     ds, table = _table(root, "local/ms_rgb")
@@ -237,7 +237,7 @@ CORRUPTIONS = {
     "no_json": (lambda h5_path, meta: h5_path.with_suffix(".json").unlink(), ["trajectory.json", "not found"]),
     "control_mode_mismatch": (_edit_json(lambda m: m["episodes"][2].update(control_mode="pd_joint_pos")),
                               ["traj_2", "control mode mismatch", "pd_joint_pos"]),
-    "not_pd_ee_pose": (_edit_json(_set_control_mode), ["pd_joint_pos", "--replay-control-mode"]),
+    "not_pd_ee_pose": (_edit_json(_set_control_mode), ["pd_joint_pos", "--replay_control_mode=true"]),
     # Caught only after traj_1 was written: the restored state disagrees with the recorded tcp_pose.
     "state_mismatch": (_edit_h5(lambda h5: _replace(h5, "traj_2/obs/extra/tcp_pose", lambda a: a + 0.05)),
                        ["traj_2", "traj_2/obs/extra/tcp_pose", "env_states[0]"]),
@@ -255,8 +255,8 @@ def test_malformed_input_is_a_clear_error_and_leaves_nothing(recorded, tmp_path,
     corrupt(src / h5_path.name, json.loads(h5_path.with_suffix(".json").read_text()))
     out = tmp_path / "out"
     with pytest.raises(SystemExit) as err:
-        convert_main(["maniskill", str(src / h5_path.name), "--output", str(out / "ds"), "--repo-id", "local/bad",
-                      "--no-progress"])
+        convert_main(["maniskill", f"--trajectory={src / h5_path.name}", f"--output={out / 'ds'}", "--repo_id=local/bad",
+                      "--progress=false"])
     message = str(err.value)
     assert message.startswith("magic-convert: ")
     for fragment in fragments:
@@ -269,7 +269,7 @@ def test_existing_output_is_refused(recorded, tmp_path):
     h5_path, _ = recorded
     (tmp_path / "taken").mkdir()
     with pytest.raises(SystemExit, match="already exists"):
-        convert_main(["maniskill", str(h5_path), "--output", str(tmp_path / "taken"), "--repo-id", "local/x"])
+        convert_main(["maniskill", f"--trajectory={h5_path}", f"--output={tmp_path / 'taken'}", "--repo_id=local/x"])
     with pytest.raises(ConversionError, match="trajectory file not found"):
         convert_maniskill(tmp_path / "nope.h5", tmp_path / "fresh", "local/x")
 
@@ -305,8 +305,8 @@ def joint_pos_file(tmp_path_factory):
 def test_joint_pos_file_is_converted_with_maniskill_replay(joint_pos_file, tmp_path):
     h5_path, commanded = joint_pos_file
     before = sorted(os.listdir(h5_path.parent))
-    with pytest.raises(SystemExit, match="--replay-control-mode"):
-        convert_main(["maniskill", str(h5_path), "--output", str(tmp_path / "no"), "--repo-id", "local/jp"])
+    with pytest.raises(SystemExit, match="--replay_control_mode=true"):
+        convert_main(["maniskill", f"--trajectory={h5_path}", f"--output={tmp_path / 'no'}", "--repo_id=local/jp"])
     assert not (tmp_path / "no").exists()
     # The same file with a json that claims pd_ee_pose: its 8-wide joint actions give it away.
     lie = tmp_path / "lie"
@@ -316,12 +316,12 @@ def test_joint_pos_file_is_converted_with_maniskill_replay(joint_pos_file, tmp_p
     meta["env_info"]["env_kwargs"]["control_mode"] = meta["episodes"][0]["control_mode"] = "pd_ee_pose"
     (lie / "trajectory.json").write_text(json.dumps(meta))
     with pytest.raises(SystemExit, match="traj_0: control mode mismatch: traj_0/actions has 8 columns"):
-        convert_main(["maniskill", str(lie / h5_path.name), "--output", str(tmp_path / "no"), "--repo-id", "local/jp"])
+        convert_main(["maniskill", f"--trajectory={lie / h5_path.name}", f"--output={tmp_path / 'no'}", "--repo_id=local/jp"])
     assert not (tmp_path / "no").exists()
 
     root = tmp_path / "ms_jp"
-    convert_main(["maniskill", str(h5_path), "--output", str(root), "--repo-id", "local/jp", "--replay-control-mode",
-                  "--no-progress"])
+    convert_main(["maniskill", f"--trajectory={h5_path}", f"--output={root}", "--repo_id=local/jp",
+                  "--replay_control_mode=true", "--progress=false"])
     assert sorted(os.listdir(h5_path.parent)) == before, "the replay must not write next to the input"
     ds, table = _table(root, "local/jp")
     assert ds.num_episodes == 1 and len(ds) == len(commanded)

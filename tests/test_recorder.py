@@ -95,7 +95,7 @@ def test_existing_output_is_a_clear_error(tmp_path):
     with pytest.raises(FileExistsError, match="taken"):
         collect_demos(CollectionPlan(TASK, 1, "state", "local/x"), root, progress=False)
     with pytest.raises(SystemExit, match="already exists"):
-        collect_main(["--num-demos", "1", "--output", str(root), "--repo-id", "local/x", "--no-progress"])
+        collect_main(["--num_demos=1", f"--output={root}", "--repo_id=local/x", "--progress=false"])
 
 
 def test_failure_midway_leaves_nothing(tmp_path):

@@ -235,7 +235,7 @@ def collect_demos(
     if workers < 1:
         raise ValueError(f"workers must be >= 1; got {workers}")
     if workers > 1 and sim_backend_name(plan.sim_backend) != "physx_cpu":
-        raise ValueError("the gpu backend batches envs in one process: use --num-envs, not --workers")
+        raise ValueError("the gpu backend batches envs in one process: use --num_envs, not --workers")
     parts = parts_dir(root)
     results = _open_parts(parts, plan, resume)
     started = time.time()
@@ -300,8 +300,8 @@ def collect_demos(
         tried = sum(len(r["seeds"]) for r in results.values())
         raise RuntimeError(
             f"Only {kept}/{plan.num_demos} demos after {tried} seeds (max_attempts {plan.attempts_limit}): the "
-            f"expert is failing on {plan.task}. Complete shards are kept in {str(parts)!r}; rerun with --resume "
-            "and a larger --max-attempts to continue."
+            f"expert is failing on {plan.task}. Complete shards are kept in {str(parts)!r}; rerun with --resume=true "
+            "and a larger --max_attempts to continue."
         )
     seconds = time.time() - started
     summary = _merge(plan, [results[k] for k in range(prefix)], parts, root)
@@ -317,7 +317,7 @@ def _open_parts(parts: Path, plan: CollectionPlan, resume: bool) -> dict[int, di
     if parts.exists() and plan_file.exists():
         if not resume:
             raise FileExistsError(
-                f"An interrupted collection is waiting in {str(parts)!r}; pass --resume to continue it, "
+                f"An interrupted collection is waiting in {str(parts)!r}; pass --resume=true to continue it, "
                 "or delete that folder to start over."
             )
         stored = json.loads(plan_file.read_text())

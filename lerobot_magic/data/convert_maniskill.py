@@ -128,7 +128,7 @@ def convert_maniskill(
         if not replay_control_mode:
             raise ConversionError(
                 f"{trajectory}: recorded in control mode {control_mode!r} (json env_info.env_kwargs.control_mode), "
-                f"but this project's action is a {CONTROL_MODE} target. Pass --replay-control-mode to convert the "
+                f"but this project's action is a {CONTROL_MODE} target. Pass --replay_control_mode=true to convert the "
                 f"actions with ManiSkill's replay tool first (supports {', '.join(REPLAYABLE_CONTROL_MODES)})."
             )
         if control_mode not in REPLAYABLE_CONTROL_MODES:
@@ -137,7 +137,7 @@ def convert_maniskill(
                 f"replay tool converts to {CONTROL_MODE} only from {', '.join(REPLAYABLE_CONTROL_MODES)}"
             )
         # Validate the original first so a broken file gets its own, precise error. Without
-        # --only-success the first max_episodes replays are all kept, so only those are replayed.
+        # --only_success the first max_episodes replays are all kept, so only those are replayed.
         count = None if only_success else max_episodes
         with _open_h5(trajectory) as h5:
             _select_episodes(trajectory, h5, meta, only_success=False, max_episodes=count, action_dim=None)
@@ -203,7 +203,7 @@ def _convert_checked(
     if not episodes:
         raise ConversionError(
             f"{trajectory}: none of its {meta['num_episodes']} trajectories ends in success "
-            "(recorded `success` at the last step); pass --no-only-success to convert them anyway"
+            "(recorded `success` at the last step); pass --only_success=false to convert them anyway"
         )
 
     source = dict(
@@ -570,14 +570,14 @@ def _replay_to_ee_pose(trajectory: Path, meta: dict, workdir: Path, count: int |
 
     The tool writes next to its input, so the input is symlinked into `workdir` and the source folder
     is never touched. `allow_failure=True` keeps every replayed episode (with its own `success`), so
-    `--only-success` filters on how the *converted* actions did. It replays on the CPU sim, one env.
+    `--only_success` filters on how the *converted* actions did. It replays on the CPU sim, one env.
     """
     ensure_vulkan_icd()
     try:
         from mani_skill.trajectory import replay_trajectory
     except Exception as err:  # e.g. a missing optional dependency of the tool
         raise ConversionError(
-            f"{trajectory}: --replay-control-mode needs ManiSkill's replay tool "
+            f"{trajectory}: --replay_control_mode needs ManiSkill's replay tool "
             f"(mani_skill.trajectory.replay_trajectory), which cannot be imported here: {err!r}"
         ) from err
     linked = workdir / "trajectory.h5"

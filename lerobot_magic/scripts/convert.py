@@ -1,87 +1,102 @@
 """magic-convert: turn other tools' demonstrations into this project's LeRobotDataset v3.
 
-    magic-convert maniskill demos/PickCube-v1/trajectory.h5 --output datasets/pickcube_ms \
-        --repo-id local/pickcube_ms --obs state
-    magic-convert maniskill demos/PickCube-v1/motionplanning/trajectory.h5 --replay-control-mode \
-        --output datasets/pickcube_mp --repo-id local/pickcube_mp   # pd_joint_pos file -> pd_ee_pose
-    magic-convert canonical-roll datasets/pickcube_state            # migrate a pre-issue-9 dataset in place
+    magic-convert maniskill --trajectory=demos/PickCube-v1/trajectory.h5 --output=datasets/pickcube_ms \\
+        --repo_id=local/pickcube_ms --obs=state
+    magic-convert maniskill --trajectory=demos/PickCube-v1/motionplanning/trajectory.h5 \\
+        --replay_control_mode=true --output=datasets/pickcube_mp --repo_id=local/pickcube_mp   # pd_joint_pos -> pd_ee_pose
+    magic-convert canonical_roll --root=datasets/pickcube_state   # migrate a pre-issue-9 dataset in place
 
-The result has the features, keys, frames and metadata that magic-collect writes. The output
-folder must not exist; nothing is left there if the conversion fails.
+The first word names the conversion; the flags after it are its config's fields (LeRobot's draccus
+convention, lerobot_magic/scripts/cli.py; `--config_path` replays a saved config). The result has the
+features, keys, frames and metadata that magic-collect writes, and the run's config in
+<output>/meta/magic_convert_config.json. The output folder must not exist; nothing is left there if the
+conversion fails.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from lerobot_magic.scripts.cli import parse_config, save_config
+
+CONFIG_NAME = "magic_convert_config.json"
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="magic-convert", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = p.add_subparsers(dest="source", required=True, metavar="SOURCE")
-    ms = sub.add_parser(
-        "maniskill",
-        help="a ManiSkill3 RecordEpisode trajectory (.h5 with its sibling .json)",
-        description="Convert a ManiSkill3 RecordEpisode trajectory file (.h5 + sibling .json) into a LeRobotDataset. "
-        "Observations are re-read by restoring each recorded env state; actions must be pd_ee_pose targets.",
-    )
-    ms.add_argument("trajectory", help="path to the .h5; its .json must sit next to it")
-    ms.add_argument("--output", required=True, help="dataset root; must not exist yet")
-    ms.add_argument("--repo-id", required=True, help="dataset repo id stored in the metadata, e.g. local/pickcube_ms")
-    ms.add_argument("--obs", choices=("state", "rgb"), default="state", help="observation mode of the dataset")
-    ms.add_argument(
-        "--only-success",
-        action=argparse.BooleanOptionalAction,
-        default=True,
-        help="keep only trajectories whose recorded success is true at the last step (default: on)",
-    )
-    ms.add_argument("--max-episodes", type=int, help="stop after this many episodes are kept")
-    ms.add_argument(
-        "--replay-control-mode",
-        action="store_true",
-        help="for a file not recorded in pd_ee_pose (pd_joint_pos only): first convert its actions with "
-        "ManiSkill's replay tool (mani_skill.trajectory.replay_trajectory -c pd_ee_pose)",
-    )
-    ms.add_argument("--no-progress", action="store_true")
-    roll = sub.add_parser(
-        "canonical-roll",
-        help="migrate a dataset recorded before issue 9: pd_ee_pose roll onto [0, 2 pi)",
-        description="Rewrite the action column of a pd_ee_pose LeRobotDataset with the roll on [0, 2 pi) "
-        "(same rotations, no +-pi jump for LeRobot's normalisation). In place unless --output is given.",
-    )
-    roll.add_argument("root", help="dataset root (meta/info.json)")
-    roll.add_argument("--output", help="write the migrated dataset here instead of replacing root")
-    roll.add_argument("--no-progress", action="store_true")
-    return p
+@dataclass
+class ManiSkillConversion:
+    """A ManiSkill3 RecordEpisode trajectory (.h5 with its sibling .json). Observations are re-read by
+    restoring each recorded env state; actions must be pd_ee_pose targets (or --replay_control_mode)."""
+
+    trajectory: Path | None = None  # the .h5; its .json must sit next to it
+    output: Path | None = None  # dataset root; must not exist yet
+    repo_id: str | None = None  # dataset repo id stored in the metadata, e.g. local/pickcube_ms
+    obs: str = "state"  # observation mode of the dataset: "state" or "rgb"
+    only_success: bool = True  # keep only trajectories whose recorded success is true at the last step
+    max_episodes: int | None = None  # stop after this many episodes are kept
+    # A file not recorded in pd_ee_pose (pd_joint_pos only): first convert its actions with ManiSkill's
+    # replay tool (mani_skill.trajectory.replay_trajectory -c pd_ee_pose).
+    replay_control_mode: bool = False
+    progress: bool = True
+
+    def run(self) -> dict:
+        from lerobot_magic.data.convert_maniskill import convert_maniskill
+
+        missing = [f"--{k}" for k in ("trajectory", "output", "repo_id") if getattr(self, k) is None]
+        if missing:
+            raise ValueError(f"maniskill needs {', '.join(missing)}")
+        if self.obs not in ("state", "rgb"):
+            raise ValueError(f"--obs must be 'state' or 'rgb'; got {self.obs!r}")
+        if self.max_episodes is not None and self.max_episodes < 1:
+            raise ValueError("--max_episodes must be >= 1")
+        summary = convert_maniskill(trajectory=self.trajectory, output=self.output, repo_id=self.repo_id,
+                                    obs_mode=self.obs, only_success=self.only_success,
+                                    max_episodes=self.max_episodes, replay_control_mode=self.replay_control_mode,
+                                    progress=self.progress)
+        save_config(self, Path(self.output) / "meta" / CONFIG_NAME)
+        return summary
+
+
+@dataclass
+class CanonicalRoll:
+    """Rewrite the action column of a pd_ee_pose LeRobotDataset with the roll on [0, 2 pi) (same rotations,
+    no +-pi jump for LeRobot's normalisation). In place unless --output is given."""
+
+    root: Path | None = None  # dataset root (meta/info.json)
+    output: Path | None = None  # write the migrated dataset here instead of replacing root
+    progress: bool = True
+
+    def run(self) -> dict:
+        from lerobot_magic.data.migrate import canonicalise_roll
+
+        if self.root is None:
+            raise ValueError("canonical_roll needs --root=<dataset root>")
+        summary = canonicalise_roll(self.root, self.output, progress=self.progress)
+        save_config(self, Path(self.output or self.root) / "meta" / CONFIG_NAME)
+        return summary
+
+
+CONVERSIONS = {"maniskill": ManiSkillConversion, "canonical_roll": CanonicalRoll}
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-    if args.source == "canonical-roll":
-        from lerobot_magic.data.migrate import canonicalise_roll
-
-        try:
-            summary = canonicalise_roll(args.root, args.output, progress=not args.no_progress)
-        except (FileExistsError, FileNotFoundError, ValueError) as err:
-            raise SystemExit(f"magic-convert: {err}") from err
-        print(json.dumps(summary))
-        return
-    if args.max_episodes is not None and args.max_episodes < 1:
-        raise SystemExit("magic-convert: --max-episodes must be >= 1")
-    from lerobot_magic.data.convert_maniskill import convert_maniskill
-
+    argv = list(sys.argv[1:] if argv is None else argv)
+    name = argv[0].replace("-", "_") if argv else None
+    if name not in CONVERSIONS:
+        raise SystemExit(f"magic-convert: the first word names the conversion, one of {sorted(CONVERSIONS)}; "
+                         f"got {argv[:1] or 'nothing'} (e.g. magic-convert maniskill --trajectory=<file.h5> "
+                         f"--output=<dir> --repo_id=<id>)")
+    positional = [a for a in argv[1:2] if not a.startswith("--")]
+    if positional:
+        field = "trajectory" if name == "maniskill" else "root"
+        raise SystemExit(f"magic-convert: paths are flags now, as in lerobot-train: replace {positional[0]} "
+                         f"with --{field}={positional[0]}")
+    config = parse_config(CONVERSIONS[name], f"magic-convert {name}", argv[1:])
     try:
-        summary = convert_maniskill(
-            trajectory=args.trajectory,
-            output=args.output,
-            repo_id=args.repo_id,
-            obs_mode=args.obs,
-            only_success=args.only_success,
-            max_episodes=args.max_episodes,
-            replay_control_mode=args.replay_control_mode,
-            progress=not args.no_progress,
-        )
-    except (FileExistsError, ValueError) as err:  # ConversionError is a ValueError
+        summary = config.run()
+    except (FileExistsError, FileNotFoundError, ValueError) as err:  # ConversionError is a ValueError
         raise SystemExit(f"magic-convert: {err}") from err
     print(json.dumps(summary))
 

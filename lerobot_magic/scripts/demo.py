@@ -20,7 +20,8 @@ import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import draccus
+
+from lerobot_magic.scripts.cli import parse_config
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -195,7 +196,7 @@ def play_game(cfg: DemoConfig, checkpoint: Path) -> dict:
 
 
 def main() -> None:
-    run_demo(draccus.parse(DemoConfig))
+    run_demo(parse_config(DemoConfig, "magic-demo"))
 
 
 if __name__ == "__main__":

@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import json
 
-import draccus
-
 from lerobot_magic.game.config import GameConfig
+from lerobot_magic.scripts.cli import parse_config
 
 
 def main() -> None:
-    cfg = draccus.parse(GameConfig)
+    cfg = parse_config(GameConfig, "magic-finetune")
     from lerobot_magic.game.loop import run_game
 
     summary = run_game(cfg)

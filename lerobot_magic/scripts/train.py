@@ -30,6 +30,8 @@ from tqdm.auto import tqdm
 import lerobot_policy_magic  # noqa: F401  (registers the policy type)
 from lerobot_policy_magic import MagicConfig
 
+from lerobot_magic.scripts.cli import parse_config
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -169,7 +171,7 @@ def train(cfg: TrainConfig) -> dict:
 
 def main() -> None:
     logging.basicConfig(level=logging.INFO)
-    cfg = draccus.parse(TrainConfig)
+    cfg = parse_config(TrainConfig, "magic-train")
     print(json.dumps(train(cfg), indent=2))
 
 
