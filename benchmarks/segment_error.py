@@ -42,6 +42,7 @@ def main() -> None:
     import lerobot_policy_magic  # noqa: F401
     from lerobot.datasets.factory import resolve_delta_timestamps
     from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+    from lerobot_magic.runtime import video_backend
     from lerobot.policies.factory import make_pre_post_processors
     from lerobot_policy_magic import MagicPolicy
 
@@ -51,7 +52,7 @@ def main() -> None:
     policy = MagicPolicy.from_pretrained(args.checkpoint)
     pre, _ = make_pre_post_processors(policy.config, pretrained_path=args.checkpoint)
     meta = LeRobotDatasetMetadata(args.repo_id, root=args.dataset_root)
-    ds = LeRobotDataset(args.repo_id, root=args.dataset_root, delta_timestamps=resolve_delta_timestamps(policy.config, meta))
+    ds = LeRobotDataset(args.repo_id, root=args.dataset_root, video_backend=video_backend(), delta_timestamps=resolve_delta_timestamps(policy.config, meta))
     loader = torch.utils.data.DataLoader(ds, batch_size=args.num_samples, shuffle=True,
                                          generator=torch.Generator().manual_seed(args.seed))
     batch = pre(next(iter(loader)))

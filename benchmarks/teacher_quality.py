@@ -37,8 +37,9 @@ TEST_SEED = 100_000
 def load_episodes(root: Path, repo_id: str) -> list[dict[str, np.ndarray]]:
     """Per episode: state (T, 18), tcp_pose (T, 7), env_state (T, D), action (T, 7)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot_magic.runtime import video_backend
 
-    table = LeRobotDataset(repo_id, root=root).hf_dataset.with_format("numpy")
+    table = LeRobotDataset(repo_id, root=root, video_backend=video_backend()).hf_dataset.with_format("numpy")
     episode = np.asarray(table["episode_index"]).reshape(-1)
     columns = {
         "state": np.stack(table["observation.state"]),

@@ -359,6 +359,7 @@ def _merge(plan: CollectionPlan, shards: list[dict], parts: Path, root: Path) ->
     from lerobot.datasets.aggregate import aggregate_datasets
     from lerobot.datasets.dataset_tools import delete_episodes
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot_magic.runtime import video_backend
 
     from lerobot_magic.experts.base import make_expert, sim_backend_name
     from lerobot_magic.experts.variants import teacher_variant
@@ -374,7 +375,7 @@ def _merge(plan: CollectionPlan, shards: list[dict], parts: Path, root: Path) ->
         success = [ok for s in with_data for ok in s["kept_success"]]
         final = merged
         if len(seeds) > plan.num_demos:
-            dataset = LeRobotDataset(plan.repo_id, root=merged)
+            dataset = LeRobotDataset(plan.repo_id, root=merged, video_backend=video_backend())
             delete_episodes(dataset, list(range(plan.num_demos, len(seeds))), output_dir=trimmed, repo_id=plan.repo_id)
             shutil.rmtree(merged)
             final = trimmed

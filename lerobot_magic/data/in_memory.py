@@ -91,8 +91,9 @@ def normalise_frames(data: dict[str, Tensor], preprocessor) -> dict[str, Tensor]
 
 def load_dataset(root: str | Path, repo_id: str | None = None):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot_magic.runtime import video_backend
 
     root = Path(root)
     if not (root / "meta" / "info.json").exists():
         raise FileNotFoundError(f"no LeRobotDataset at {root} (meta/info.json missing)")
-    return LeRobotDataset(repo_id or f"local/{root.name}", root=root)
+    return LeRobotDataset(repo_id or f"local/{root.name}", root=root, video_backend=video_backend())

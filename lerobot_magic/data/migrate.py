@@ -29,6 +29,7 @@ _LEROBOT_COLUMNS = {"timestamp", "frame_index", "episode_index", "index", "task_
 def canonicalise_roll(root: str | Path, output: str | Path | None = None, progress: bool = True) -> dict:
     """Rewrite `root` (or write `output`) with the roll on [0, 2 pi). Returns what changed."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot_magic.runtime import video_backend
 
     root = Path(root).resolve()
     if not (root / "meta" / "info.json").exists():
@@ -45,7 +46,7 @@ def canonicalise_roll(root: str | Path, output: str | Path | None = None, progre
     extra = json.loads(collection_path.read_text()) if collection_path.exists() else {}
     extra["action_roll_range"] = [ROLL_LOW, ROLL_LOW + 2 * np.pi]
 
-    dataset = LeRobotDataset(f"local/{root.name}", root=root)
+    dataset = LeRobotDataset(f"local/{root.name}", root=root, video_backend=video_backend())
     rows = dataset.hf_dataset
     episodes = np.asarray(rows["episode_index"])
     task_of = {int(i): t for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"])}

@@ -156,10 +156,14 @@ def make_maniskill_env(
 ):
     """gym.make for a ManiSkill task in our control mode. obs_mode "state" or "rgb" (the adapter
     reads ManiSkill's *_dict variants underneath)."""
+    from lerobot_magic.runtime import announce, quiet_known_warnings
+
     ensure_vulkan_icd()
+    quiet_known_warnings()
     import gymnasium as gym
     import mani_skill.envs  # noqa: F401  (registers the tasks)
 
+    announce(sim_backend)
     spec = task_spec(task)
     if obs_mode not in ("state", "rgb"):
         raise ValueError(f"obs_mode must be 'state' or 'rgb'; got {obs_mode!r}")

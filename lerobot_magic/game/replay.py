@@ -142,8 +142,9 @@ def demo_transitions(root: str | Path, repo_id: str, horizon: int, time_shift: i
     ends inside a window without success is truncated (kept failures).
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot_magic.runtime import video_backend
 
-    dataset = LeRobotDataset(repo_id, root=root)
+    dataset = LeRobotDataset(repo_id, root=root, video_backend=video_backend())
     columns = dataset.hf_dataset.with_format("torch")[:]
     missing = [k for k in [*obs_keys, ACTION, "episode_index"] if k not in columns]
     if SUCCESS not in columns and REWARD not in columns:

@@ -64,6 +64,7 @@ def dataset_task(root: Path) -> str | None:
 def build(cfg: TrainConfig):
     """Dataset, policy, processors and in-memory batches for `cfg`."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+    from lerobot_magic.runtime import video_backend
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
     from lerobot_magic.data.in_memory import InMemoryBatches
@@ -85,7 +86,7 @@ def build(cfg: TrainConfig):
     delta = {k: c.observation_delta_indices for k in c.input_features}
     delta[ACTION] = c.action_delta_indices
     delta["next.reward"] = c.reward_delta_indices
-    dataset = LeRobotDataset(repo_id, root=root, episodes=episodes)
+    dataset = LeRobotDataset(repo_id, root=root, episodes=episodes, video_backend=video_backend())
     batches = InMemoryBatches(dataset, delta, preprocessor=pre)
     return policy, pre, post, batches
 
