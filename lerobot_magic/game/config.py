@@ -7,8 +7,7 @@ from pathlib import Path
 
 from lerobot.configs.default import WandBConfig
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-
+from lerobot_magic.data.shipped import missing_dataset_hint, shipped_dataset
 from lerobot_magic.learner.objective import ACTORS  # ISFM weighted by Q_shaped, or BC on D_E (A9, A10)
 from lerobot_magic.teacher.signal import TEACHER_SIGNALS as TEACHERS  # learned, scripted expert (A4), none
 QUERIES = ("none", "random", "thrifty", "dagger")  # when the scripted expert is asked (see interventions.py)
@@ -43,7 +42,7 @@ class GameEnvConfig:
 class GameConfig:
     policy: PolicySource = field(default_factory=PolicySource)
     env: GameEnvConfig = field(default_factory=GameEnvConfig)
-    dataset_root: Path = REPO_ROOT / "datasets" / "pickcube_state"  # expert demos: D_E and the demo replay
+    dataset_root: Path = field(default_factory=shipped_dataset)  # expert demos: D_E and the demo replay
     dataset_repo_id: str = "local/pickcube_state"
     output_dir: Path = Path("outputs/finetune")
     resume: bool = False  # continue from output_dir/checkpoints/last
@@ -110,6 +109,8 @@ class GameConfig:
         from lerobot_magic.envs.maniskill import task_spec
 
         task_spec(self.env.task)
+        if not (Path(self.dataset_root) / "meta" / "info.json").exists():
+            raise FileNotFoundError(f"--dataset_root: {missing_dataset_hint(Path(self.dataset_root))}")
         for name, value, allowed in (("teacher", self.teacher, TEACHERS), ("actor", self.actor, ACTORS),
                                      ("queries", self.queries, QUERIES), ("rerun", self.rerun, RERUN_MODES)):
             if value not in allowed:

@@ -21,14 +21,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 
+from lerobot_magic.data.shipped import missing_dataset_hint, shipped_dataset
 from lerobot_magic.scripts.cli import parse_config
-
-REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 @dataclass
 class DemoConfig:
-    dataset_root: Path = REPO_ROOT / "datasets" / "pickcube_state"  # LeRobotDataset v3 of expert demos
+    dataset_root: Path = field(default_factory=shipped_dataset)  # LeRobotDataset v3 of expert demos (shipped)
     dataset_repo_id: str = "local/pickcube_state"
     output_dir: Path = Path("outputs/demo")  # replaced on every run
     task: str = "PickCube-v1"
@@ -136,6 +135,8 @@ def run_demo(cfg: DemoConfig) -> dict:
     from lerobot_magic.envs.maniskill import ensure_vulkan_icd
 
     ensure_vulkan_icd()
+    if not (Path(cfg.dataset_root) / "meta" / "info.json").exists():
+        raise FileNotFoundError(f"--dataset_root: {missing_dataset_hint(Path(cfg.dataset_root))}")
     if cfg.output_dir.exists():
         shutil.rmtree(cfg.output_dir)
     cfg.output_dir.mkdir(parents=True)

@@ -30,14 +30,13 @@ from tqdm.auto import tqdm
 import lerobot_policy_magic  # noqa: F401  (registers the policy type)
 from lerobot_policy_magic import MagicConfig
 
+from lerobot_magic.data.shipped import missing_dataset_hint, shipped_dataset
 from lerobot_magic.scripts.cli import parse_config
-
-REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 @dataclass
 class TrainConfig:
-    dataset_root: Path = REPO_ROOT / "datasets" / "pickcube_state"  # LeRobotDataset v3 of expert demos
+    dataset_root: Path = field(default_factory=shipped_dataset)  # LeRobotDataset v3 of expert demos (shipped)
     dataset_repo_id: str | None = None  # default: local/<folder name>
     num_demos: int | None = None  # train on the first N episodes (None: all)
     output_dir: Path = Path("outputs/train")  # replaced on every run
@@ -72,7 +71,7 @@ def build(cfg: TrainConfig):
 
     root = Path(cfg.dataset_root)
     if not (root / "meta" / "info.json").exists():
-        raise FileNotFoundError(f"--dataset_root={root}: no LeRobotDataset there (meta/info.json missing)")
+        raise FileNotFoundError(f"--dataset_root: {missing_dataset_hint(root)}")
     repo_id = cfg.dataset_repo_id or f"local/{root.name}"
     meta = LeRobotDatasetMetadata(repo_id, root=root)
     episodes = None
