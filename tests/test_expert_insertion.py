@@ -1,42 +1,24 @@
 """Scripted insertion experts (PegInsertionSide-v1, PlugCharger-v1) in real ManiSkill (CPU sim, state obs)."""
 
-import math
-
-import numpy as np
 import pytest
 import torch
 
+from expert_helpers import (assert_per_state_action, assert_reset_mask_clears_only_masked_envs, perturb, run_expert,
+                            task_envs, tcp_pose)
 from lerobot_magic import se3
-from lerobot_magic.envs.maniskill import ObservationAdapter, make_maniskill_env, task_spec
+from lerobot_magic.envs.maniskill import GRIPPER_OPEN, task_spec
 from lerobot_magic.experts.base import make_expert
 from lerobot_magic.experts.insertion import PegInsertionSideExpert, PlugChargerExpert, _top_down_rotation
 
 PEG, CHARGER = "PegInsertionSide-v1", "PlugCharger-v1"
 
 
-@pytest.fixture(scope="module")
-def envs():
-    made = {task: make_maniskill_env(task, "state") for task in (PEG, CHARGER)}
-    yield made
-    for env in made.values():
-        env.close()
-
-
-def run_expert(env, expert, steps_left):
-    for step in range(steps_left):
-        _, _, _, _, info = env.step(expert.act(env))
-        if bool(info["success"].all()):
-            return step + 1
-    return None
-
-
-def tcp_pose(env, task):
-    return ObservationAdapter(env, task, "state")(env.unwrapped.get_obs())["observation.tcp_pose"][0]
+envs = task_envs()
 
 
 @pytest.mark.parametrize("task,seed", [(PEG, 0), (PEG, 1), (CHARGER, 0), (CHARGER, 1)])
 def test_expert_succeeds(envs, task, seed):
-    env = envs[task]
+    env = envs(task)
     env.reset(seed=seed)
     steps = run_expert(env, make_expert(task), task_spec(task).max_episode_steps)
     assert steps is not None, f"{task}: expert failed on seed {seed}"
@@ -44,16 +26,9 @@ def test_expert_succeeds(envs, task, seed):
 
 @pytest.mark.parametrize("task", [PEG, CHARGER])
 def test_act_is_a_per_state_function(envs, task):
-    env = envs[task]
+    env = envs(task)
     env.reset(seed=5)
-    expert = make_expert(task)
-    first, again = expert.act(env), expert.act(env)
-    assert isinstance(first, torch.Tensor) and first.shape == (1, 7) and first.dtype == torch.float32
-    assert torch.isfinite(first).all()
-    torch.testing.assert_close(first, again)  # same state, no memory engaged -> same answer
-    tcp = tcp_pose(env, task)
-    assert np.linalg.norm(first[0, :3].numpy() - tcp[:3]) <= expert.max_translation_per_step + 1e-4
-    assert first[0, 6].item() == 1.0  # gripper open while approaching
+    assert_per_state_action(env, task, make_expert(task), GRIPPER_OPEN)  # open while approaching
 
 
 def drag_held_object(env, task, shift, rotation, steps):
@@ -67,7 +42,7 @@ def drag_held_object(env, task, shift, rotation, steps):
 
 def test_peg_takeover_while_holding_it_off_axis(envs):
     """A fresh expert (no memory) takes over a held peg that was dragged off the insertion axis and tilted."""
-    env = envs[PEG]
+    env = envs(PEG)
     env.reset(seed=2)
     expert = make_expert(PEG)
     for _ in range(60):
@@ -81,7 +56,7 @@ def test_peg_takeover_while_holding_it_off_axis(envs):
 
 def test_charger_takeover_near_the_receptacle(envs):
     """Knock the held charger centimetres off the axis (and rolled) just before insertion, then hand over."""
-    env = envs[CHARGER]
+    env = envs(CHARGER)
     env.reset(seed=4)
     expert = make_expert(CHARGER)
     for _ in range(45):
@@ -93,22 +68,14 @@ def test_charger_takeover_near_the_receptacle(envs):
 
 def test_charger_takeover_from_a_perturbed_state(envs):
     """Drive the TCP somewhere else with the gripper half closed, then hand over."""
-    env = envs[CHARGER]
+    env = envs(CHARGER)
     env.reset(seed=3)
-    tcp = tcp_pose(env, CHARGER)
-    off = torch.tensor([[tcp[0] - 0.08, tcp[1] + 0.08, 0.08, math.pi, 0.0, 0.5, -0.2]], dtype=torch.float32)
-    for _ in range(12):
-        env.step(off)
+    perturb(env, CHARGER, -0.08, 0.08, 0.08)
     assert run_expert(env, make_expert(CHARGER), 250) is not None
 
 
 def test_reset_mask_clears_only_masked_envs():
-    expert = PlugChargerExpert()
-    expert.close_steps = torch.tensor([3, 4, 5])
-    expert.reset(torch.tensor([True, False, True]))
-    assert expert.close_steps.tolist() == [0, 4, 0]
-    expert.reset()
-    assert expert.close_steps.tolist() == [0, 0, 0]
+    assert_reset_mask_clears_only_masked_envs(PlugChargerExpert())
     assert PegInsertionSideExpert().task == PEG
 
 

@@ -1,13 +1,12 @@
 """Scripted Push / Pull / PokeCube experts in real ManiSkill (CPU sim, state obs)."""
 
-import math
 from types import SimpleNamespace
 
-import numpy as np
 import pytest
 import torch
 
-from lerobot_magic.envs.maniskill import GRIPPER_CLOSED, GRIPPER_OPEN, ObservationAdapter, make_maniskill_env, task_spec
+from expert_helpers import assert_per_state_action, drive, rollout, task_envs
+from lerobot_magic.envs.maniskill import GRIPPER_CLOSED, GRIPPER_OPEN, ObservationAdapter, task_spec
 from lerobot_magic.experts.base import make_expert
 from lerobot_magic.experts.push import (
     PokeCubeExpert,
@@ -18,36 +17,7 @@ from lerobot_magic.experts.push import (
 )
 
 TASKS = ("PushCube-v1", "PullCube-v1", "PokeCube-v1")
-
-
-@pytest.fixture(scope="module")
-def envs():
-    made = {}
-
-    def get(task):
-        if task not in made:
-            made[task] = make_maniskill_env(task, "state", max_episode_steps=200)
-        return made[task]
-
-    yield get
-    for env in made.values():
-        env.close()
-
-
-def run_expert(env, expert, steps_left):
-    """Steps to first success (None if never) and the last info."""
-    for step in range(steps_left):
-        _, _, _, _, info = env.step(expert.act(env))
-        if bool(info["success"].all()):
-            return step + 1, info
-    return None, info
-
-
-def drive(env, position, gripper, steps, euler=(math.pi, 0.0, 0.0)):
-    """Command a fixed base-frame TCP pose, as a learner might."""
-    action = torch.tensor([[*position, *euler, gripper]], dtype=torch.float32)
-    for _ in range(steps):
-        env.step(action)
+envs = task_envs(**{task: 200 for task in TASKS})
 
 
 def base_position(env, task, world_pos):
@@ -65,7 +35,7 @@ def test_registry_names_the_classes():
 def test_expert_succeeds(envs, task, seed):
     env = envs(task)
     env.reset(seed=seed)
-    steps, info = run_expert(env, make_expert(task), task_spec(task).max_episode_steps)
+    steps, info = rollout(env, make_expert(task), task_spec(task).max_episode_steps)
     assert steps is not None, f"{task}: expert failed on seed {seed}"
     assert steps < {"PokeCube-v1": 90}.get(task, 50)  # measured max over 100 seeds: 56 / 34
     if task == "PokeCube-v1":
@@ -76,15 +46,8 @@ def test_expert_succeeds(envs, task, seed):
 def test_act_is_a_per_state_function(envs, task):
     env = envs(task)
     env.reset(seed=5)
-    expert = make_expert(task)
-    first, again = expert.act(env), expert.act(env)
-    assert isinstance(first, torch.Tensor) and first.shape == (1, 7) and first.dtype == torch.float32
-    assert torch.isfinite(first).all()
-    torch.testing.assert_close(first, again)  # same state, no memory engaged -> same answer
-    tcp = ObservationAdapter(env, task, "state")(env.unwrapped.get_obs())["observation.tcp_pose"]
-    assert np.linalg.norm(first[0, :3].numpy() - tcp[0, :3]) <= expert.max_translation_per_step + 1e-4
     # Push / Pull close the gripper to push with the fingertips; Poke opens it to grasp the peg.
-    assert first[0, 6].item() == (GRIPPER_OPEN if task == "PokeCube-v1" else GRIPPER_CLOSED)
+    assert_per_state_action(env, task, make_expert(task), GRIPPER_OPEN if task == "PokeCube-v1" else GRIPPER_CLOSED)
 
 
 def test_push_takes_over_from_the_wrong_side_of_the_cube(envs):
@@ -95,7 +58,7 @@ def test_push_takes_over_from_the_wrong_side_of_the_cube(envs):
     cube = base_position(env, task, env.unwrapped.obj.pose.p)
     drive(env, [cube[0] + 0.06, cube[1] + 0.01, 0.12], GRIPPER_OPEN, 10)
     drive(env, [cube[0] + 0.06, cube[1] + 0.01, 0.03], GRIPPER_OPEN, 8)
-    steps, _ = run_expert(env, make_expert(task), 100)
+    steps, _ = rollout(env, make_expert(task), 100)
     assert steps is not None
 
 
@@ -109,7 +72,7 @@ def test_pull_releases_a_grasped_cube_and_pulls_it(envs):
     drive(env, [cube[0], cube[1], 0.02], GRIPPER_CLOSED, 6)
     drive(env, [cube[0], cube[1], 0.06], GRIPPER_CLOSED, 6)
     assert bool(env.unwrapped.agent.is_grasping(env.unwrapped.obj).all())
-    steps, _ = run_expert(env, make_expert(task), 100)
+    steps, _ = rollout(env, make_expert(task), 100)
     assert steps is not None
 
 
@@ -118,12 +81,12 @@ def test_poke_takes_over_after_the_peg_was_dropped_mid_task(envs):
     env = envs(task)
     env.reset(seed=4)
     expert = make_expert(task)
-    _, info = run_expert(env, expert, 25)
+    _, info = rollout(env, expert, 25)
     assert bool(info["is_peg_grasped"].all()) and not bool(info["success"].any())
     tcp = base_position(env, task, env.unwrapped.agent.tcp_pose.p)
     drive(env, [tcp[0] + 0.02, tcp[1] - 0.03, tcp[2] + 0.06], GRIPPER_OPEN, 8)  # let go and lift away
     expert.reset()
-    steps, _ = run_expert(env, expert, 120)
+    steps, _ = rollout(env, expert, 120)
     assert steps is not None
 
 

@@ -10,11 +10,37 @@ computed with torch ops on the env's device only, so one code path serves `physx
 from __future__ import annotations
 
 import abc
+import math
 
 import torch
 
 from lerobot_magic import se3
-from lerobot_magic.envs.maniskill import ObservationAdapter, make_maniskill_env, task_spec
+from lerobot_magic.envs.maniskill import GRIPPER_CLOSED, GRIPPER_OPEN, ObservationAdapter, make_maniskill_env, task_spec
+
+# TCP orientation of a top-down grasp at yaw 0: tool z points down, fingers close along base y.
+TOP_DOWN = torch.diag(torch.tensor([1.0, -1.0, -1.0], dtype=torch.float64))
+
+
+def yaw_rotation(yaw: torch.Tensor) -> torch.Tensor:
+    """(N, 3, 3) rotations about base z by `yaw` (N,)."""
+    zero = torch.zeros_like(yaw)
+    return se3.euler_xyz_to_matrix(torch.stack([zero, zero, yaw], dim=-1))
+
+
+def yaw_of(T: torch.Tensor) -> torch.Tensor:
+    """Yaw (N,) of the x axis of rotations or poses (N, 3+, 3+) about base z."""
+    return torch.atan2(T[:, 1, 0], T[:, 0, 0])
+
+
+def wrap_quarter_turn(angle: torch.Tensor) -> torch.Tensor:
+    """Angle modulo 90 degrees into [-45, 45): a cube looks the same after a quarter turn."""
+    quarter = math.pi / 2
+    return torch.remainder(angle + quarter / 2, quarter) - quarter / 2
+
+
+def wrap_half_turn(angle: torch.Tensor) -> torch.Tensor:
+    """Angle modulo 180 degrees into [-90, 90): the gripper is symmetric under a half turn."""
+    return torch.remainder(angle + math.pi / 2, math.pi) - math.pi / 2
 
 
 class Expert(abc.ABC):
@@ -44,15 +70,78 @@ class Expert(abc.ABC):
 
 
 class GraspingExpert(Expert):
-    """An expert whose only memory is, per env, how many steps the gripper has been closing:
-    "closing but not yet in contact" cannot be told from "open" by the state alone.
-    Subclasses set `close_duration` (steps a grasp takes to close)."""
+    """An expert that grasps with the Panda's parallel gripper, top-down or nearly so.
 
-    close_duration: int = 6
+    Its only memory is, per env, how many steps the gripper has been closing: "closing but not yet in
+    contact" cannot be told from "open" by the state alone. It shares the approach every grasping
+    expert makes (pre-grasp above the object, rise first when too low to slide over, descend once
+    aligned, hold still while squeezing), the "is it really held" test and the bounded command.
+    Subclasses set the object-specific figures (`close_duration`, heights, tolerances).
+    """
+
+    max_translation_per_step = 0.03  # m; pd_ee_pose tracks this within a control step
+    max_rotation_per_step = 0.25  # rad
+    align_xy_tolerance = 0.008  # m; above the grasp point closely enough to descend
+    grasp_z_tolerance = 0.008  # m; low enough to close
+    close_duration: int = 6  # steps the gripper needs to close
+    open_width = 0.07  # m finger separation counted as "open" (fully open is 0.08)
 
     def __init__(self, task: str):
         super().__init__(task)
         self.close_steps: torch.Tensor | None = None  # (N,) int, 0 = not closing
+
+    def begin(self, env) -> tuple:
+        """(scene, base frame, TCP pose (N, 4, 4) float64 in the base frame) for one `act` call, with
+        the closing memory sized to the env's sub-scenes."""
+        u = env.unwrapped
+        frames = self.base_frame(env)
+        self.ensure_memory(u.num_envs, u.device)
+        return u, frames, se3.pose_from_pos_quat(frames.to_base_pose(u.agent.tcp_pose.raw_pose))
+
+    @staticmethod
+    def finger_width(u, device) -> torch.Tensor:
+        """(N,) separation of the two fingers, in metres."""
+        return u.agent.robot.get_qpos()[:, -2:].sum(-1).to(device)
+
+    def holds(self, u, actor, tcp_pos: torch.Tensor, object_pos: torch.Tensor, finger_width: torch.Tensor,
+              in_hand_distance: float) -> torch.Tensor:
+        """(N,) the object is held. `is_grasping` reads the contact forces of the last physics step,
+        which survive env.reset(): right after a reset it can still report the previous episode's
+        grasp, so it is trusted only with the fingers closed and the object between them."""
+        return (
+            u.agent.is_grasping(actor).to(tcp_pos.device)
+            & (finger_width < self.open_width)
+            & ((tcp_pos - object_pos).norm(dim=-1) < in_hand_distance)
+        )
+
+    @staticmethod
+    def approach_targets(tcp: torch.Tensor, pregrasp_pos: torch.Tensor, grasp_pos: torch.Tensor,
+                         grasp_rotation: torch.Tensor, aligned: torch.Tensor, xy_error: torch.Tensor,
+                         squeezing: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """TCP position (N, 3) and rotation (N, 3, 3) targets of the approach: the pre-grasp point; straight
+        up first when too low to slide over without pushing the object; down to the grasp point once
+        aligned; while squeezing, where it is (re-centring in xy would drag the object)."""
+        tcp_pos = tcp[:, :3, 3]
+        target_pos = pregrasp_pos.clone()
+        target_rot = grasp_rotation.clone()
+        low_and_off = ~aligned & (tcp_pos[:, 2] < pregrasp_pos[:, 2] - 0.02) & (xy_error > 0.02)
+        rise_pos = torch.cat([tcp_pos[:, :2], pregrasp_pos[:, 2:]], dim=-1)
+        target_pos = torch.where(low_and_off[:, None], rise_pos, target_pos)
+        target_pos = torch.where(aligned[:, None], grasp_pos, target_pos)
+        target_pos = torch.where(squeezing[:, None], tcp_pos, target_pos)
+        target_rot = torch.where(squeezing[:, None, None], tcp[:, :3, :3], target_rot)
+        return target_pos, target_rot
+
+    def command(self, tcp: torch.Tensor, target_pos: torch.Tensor, target_rot: torch.Tensor,
+                closed: torch.Tensor, closed_value: float = GRIPPER_CLOSED) -> torch.Tensor:
+        """(N, 7) action: a bounded step towards the target pose, the gripper at `closed_value` where
+        `closed` and open elsewhere."""
+        step = limit_step(tcp, se3.make_pose(target_rot, target_pos), self.max_translation_per_step,
+                          self.max_rotation_per_step)
+        n, device = tcp.shape[0], tcp.device
+        gripper = torch.where(closed, torch.full((n,), closed_value, dtype=torch.float64, device=device),
+                              torch.full((n,), GRIPPER_OPEN, dtype=torch.float64, device=device))
+        return pose_matrix_to_action(step, gripper)
 
     def ensure_memory(self, n: int, device) -> None:
         if self.close_steps is None or self.close_steps.shape[0] != n:

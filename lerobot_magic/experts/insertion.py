@@ -118,15 +118,11 @@ class _InsertionExpert(GraspingExpert):
 
     @torch.no_grad()
     def act(self, env) -> torch.Tensor:
-        u = env.unwrapped
-        frames = self.base_frame(env)
+        u, frames, tcp = self.begin(env)  # tcp: (N, 4, 4) float64, base frame
         n, device = u.num_envs, u.device
-        self.ensure_memory(n, device)
-
-        tcp = se3.pose_from_pos_quat(frames.to_base_pose(u.agent.tcp_pose.raw_pose))
         s = self._scene(u, frames)
         obj, goal, grasp = s["obj"], s["goal"], s["grasp"]
-        finger_width = u.agent.robot.get_qpos()[:, -2:].sum(-1).to(device)
+        finger_width = self.finger_width(u, device)
         tcp_pos = tcp[:, :3, 3]
 
         # Held = fingers closed on something with the TCP inside the object's grasp region. Contact

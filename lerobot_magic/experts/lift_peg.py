@@ -31,10 +31,7 @@ import math
 import torch
 
 from lerobot_magic import se3
-from lerobot_magic.envs.maniskill import GRIPPER_OPEN
-from lerobot_magic.experts.base import GraspingExpert, limit_step, pose_matrix_to_action
-from lerobot_magic.experts.pickcube import _TOP_DOWN, _yaw_rotation
-from lerobot_magic.experts.stack import _wrap_half_turn
+from lerobot_magic.experts.base import TOP_DOWN, GraspingExpert, wrap_half_turn, yaw_rotation
 
 PEG_HALF_LENGTH = 0.12  # m (LiftPegUprightEnv.peg_half_length)
 PEG_HALF_WIDTH = 0.025  # m
@@ -44,19 +41,14 @@ PEG_HALF_DIAGONAL = math.hypot(PEG_HALF_LENGTH, PEG_HALF_WIDTH)  # farthest poin
 class LiftPegUprightExpert(GraspingExpert):
     name = "liftpeg_hang_and_stand"
 
-    max_translation_per_step = 0.03  # m; pd_ee_pose tracks this within a control step
-    max_rotation_per_step = 0.25  # rad
     pregrasp_height = 0.07  # m above the grasp point (the peg's top is 2.5 cm above it)
     grasp_offset = 0.09  # m from the peg's centre along it; the end is 0.12 away
     grasp_height = 0.0  # TCP at the peg's mid-height: the fingertips then sit just above the table
-    align_xy_tolerance = 0.008  # m; above the grasp point closely enough to descend
     align_rotation_tolerance = 0.08  # rad
-    grasp_z_tolerance = 0.008  # m; low enough to close
     close_duration = 6  # steps the gripper needs to close on the 5 cm peg
     # Finger target 1.5 cm (the peg is 2.5 cm from each finger): ~10 N per finger holds the peg's
     # weight but lets it swing about the closing axis (fully closed, it sticks about 45 deg short).
     grip = 0.0
-    open_width = 0.07  # m finger separation counted as "open" (fully open is 0.08)
     in_hand_distance = PEG_HALF_LENGTH + 0.02  # m; the TCP is somewhere along the peg when it holds it
     tilt_clearance = 0.02  # m between the table and the peg's reach below the TCP before tilting
     lift_clearance = 0.04  # m the same clearance the lift aims for
@@ -70,23 +62,13 @@ class LiftPegUprightExpert(GraspingExpert):
 
     @torch.no_grad()
     def act(self, env) -> torch.Tensor:
-        u = env.unwrapped
-        frames = self.base_frame(env)
-        n, device = u.num_envs, u.device
-        self.ensure_memory(n, device)
-
-        tcp = se3.pose_from_pos_quat(frames.to_base_pose(u.agent.tcp_pose.raw_pose))  # (N, 4, 4) float64
+        u, frames, tcp = self.begin(env)  # tcp: (N, 4, 4) float64, base frame
+        device = u.device
         peg = se3.pose_from_pos_quat(frames.to_base_pose(u.peg.pose.raw_pose))
-        finger_width = u.agent.robot.get_qpos()[:, -2:].sum(-1).to(device)
+        finger_width = self.finger_width(u, device)
         tcp_pos, peg_pos = tcp[:, :3, 3], peg[:, :3, 3]
         axis = peg[:, :3, 0]  # the peg's long axis
-        # is_grasping reads the contact forces of the last physics step, which survive env.reset():
-        # only trust it when the fingers are actually closed around the peg.
-        grasped = (
-            u.agent.is_grasping(u.peg).to(device)
-            & (finger_width < self.open_width)
-            & ((tcp_pos - peg_pos).norm(dim=-1) < self.in_hand_distance)
-        )
+        grasped = self.holds(u, u.peg, tcp_pos, peg_pos, finger_width, self.in_hand_distance)
         up = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64, device=device)
 
         # Upright goal: the grasped end (the one nearer the TCP) up, the peg hanging below it.
@@ -101,8 +83,8 @@ class LiftPegUprightExpert(GraspingExpert):
         # Grasp: top-down, x along the peg and pointing forwards (yaw in [-90, 90)), near the end
         # nearer the robot (smaller base x).
         axis_yaw = torch.atan2(axis[:, 1], axis[:, 0])
-        grasp_yaw = _wrap_half_turn(axis_yaw)
-        grasp_rotation = _yaw_rotation(grasp_yaw) @ _TOP_DOWN.to(device)
+        grasp_yaw = wrap_half_turn(axis_yaw)
+        grasp_rotation = yaw_rotation(grasp_yaw) @ TOP_DOWN.to(device)
         forwards = grasp_rotation[:, :, 0]
         grasp_pos = peg_pos - self.grasp_offset * forwards + self.grasp_height * up
         pregrasp_pos = grasp_pos + self.pregrasp_height * up
@@ -128,16 +110,8 @@ class LiftPegUprightExpert(GraspingExpert):
         carry_target = peg_goal @ se3.pose_inverse(peg) @ tcp
 
         # Targets per phase, chosen with masks so every env is handled in the same tensor ops.
-        target_pos = pregrasp_pos.clone()
-        target_rot = grasp_rotation.clone()
-        # Too low to slide over to the peg without pushing it: rise vertically first.
-        low_and_off = ~aligned & (tcp_pos[:, 2] < pregrasp_pos[:, 2] - 0.02) & (xy_error > 0.02)
-        rise_pos = torch.cat([tcp_pos[:, :2], pregrasp_pos[:, 2:]], dim=-1)
-        target_pos = torch.where(low_and_off[:, None], rise_pos, target_pos)
-        target_pos = torch.where(aligned[:, None], grasp_pos, target_pos)
-        # Squeezing: hold where we are (re-centred on the peg in xy would drag it).
-        target_pos = torch.where(squeezing[:, None], tcp_pos, target_pos)
-        target_rot = torch.where(squeezing[:, None, None], tcp[:, :3, :3], target_rot)
+        target_pos, target_rot = self.approach_targets(tcp, pregrasp_pos, grasp_pos, grasp_rotation, aligned,
+                                                       xy_error, squeezing)
         target_pos = torch.where(holding[:, None], carry_target[:, :3, 3], target_pos)
         target_rot = torch.where(holding[:, None, None], carry_target[:, :3, :3], target_rot)
         # Not grasping and fingers not open (after a miss), or a free peg standing: open in place.
@@ -145,12 +119,4 @@ class LiftPegUprightExpert(GraspingExpert):
         target_pos = torch.where(stay[:, None], tcp_pos, target_pos)
         target_rot = torch.where(standing[:, None, None], tcp[:, :3, :3], target_rot)
 
-        command = limit_step(
-            tcp, se3.make_pose(target_rot, target_pos), self.max_translation_per_step, self.max_rotation_per_step
-        )
-        gripper = torch.where(
-            closing | grasped,
-            torch.full((n,), self.grip, dtype=torch.float64, device=device),
-            torch.full((n,), GRIPPER_OPEN, dtype=torch.float64, device=device),
-        )
-        return pose_matrix_to_action(command, gripper)
+        return self.command(tcp, target_pos, target_rot, closing | grasped, closed_value=self.grip)

@@ -30,8 +30,8 @@ import torch
 
 from lerobot_magic import se3
 from lerobot_magic.envs.maniskill import GRIPPER_CLOSED, GRIPPER_OPEN
-from lerobot_magic.experts.base import Expert, GraspingExpert, limit_step, pose_matrix_to_action
-from lerobot_magic.experts.pickcube import _TOP_DOWN, _yaw_rotation
+from lerobot_magic.experts.base import (TOP_DOWN, Expert, GraspingExpert, limit_step, pose_matrix_to_action,
+                                        wrap_half_turn, yaw_of, yaw_rotation)
 
 _CUBE_HALF = 0.02  # m, all three tasks
 _CUBE_CIRCUMRADIUS = _CUBE_HALF * math.sqrt(2)  # a cube's footprint at any yaw fits in this circle
@@ -56,16 +56,6 @@ class PushGeometry:
     lookahead: float = 0.0  # see push_along_line
 
 
-def _wrap_half_turn(angle: torch.Tensor) -> torch.Tensor:
-    """Angle modulo 180 degrees into [-90, 90): a closed gripper looks the same after a half turn."""
-    return torch.remainder(angle + math.pi / 2, math.pi) - math.pi / 2
-
-
-def _yaw(R: torch.Tensor) -> torch.Tensor:
-    """Heading of a frame's x axis in the base xy plane."""
-    return torch.atan2(R[..., 1, 0], R[..., 0, 0])
-
-
 def _top_down(yaw: torch.Tensor, lean_dir: torch.Tensor, lean: torch.Tensor) -> torch.Tensor:
     """Top-down TCP rotation at `yaw`, fingertips tipped by `lean` rad towards the horizontal `lean_dir`.
 
@@ -73,7 +63,7 @@ def _top_down(yaw: torch.Tensor, lean_dir: torch.Tensor, lean: torch.Tensor) -> 
     reaches ~0.78 m from the base, one leaning 0.35 rad outwards ~0.85 m (measured, |y| <= 0.1 m).
     """
     axis = torch.stack([-lean_dir[:, 1], lean_dir[:, 0], torch.zeros_like(yaw)], dim=-1)  # z x lean_dir
-    return se3.axis_angle_to_matrix(-lean[:, None] * axis) @ _yaw_rotation(yaw) @ _TOP_DOWN.to(yaw.device)
+    return se3.axis_angle_to_matrix(-lean[:, None] * axis) @ yaw_rotation(yaw) @ TOP_DOWN.to(yaw.device)
 
 
 def push_along_line(
@@ -166,8 +156,8 @@ class _FingerPushExpert(Expert):
         tcp_pos = tcp[:, :3, 3]
 
         target_pos, heading, done = push_along_line(tcp_pos, cube, goal, self.geometry)
-        tcp_yaw = _yaw(tcp[:, :3, :3])
-        yaw = tcp_yaw + _wrap_half_turn(heading - tcp_yaw)  # the nearer of the two equivalent yaws
+        tcp_yaw = yaw_of(tcp[:, :3, :3])
+        yaw = tcp_yaw + wrap_half_turn(heading - tcp_yaw)  # the nearer of the two equivalent yaws
         reach = target_pos[:, :2].norm(dim=-1)
         lean = self.max_lean * ((reach - self.lean_start) / (self.lean_full - self.lean_start)).clamp(0.0, 1.0)
         target_rot = _top_down(yaw, target_pos[:, :2] / reach[:, None].clamp_min(1e-6), lean)
@@ -236,20 +226,16 @@ class PokeCubeExpert(GraspingExpert):
 
     @torch.no_grad()
     def act(self, env) -> torch.Tensor:
-        u = env.unwrapped
-        frames = self.base_frame(env)
+        u, frames, tcp = self.begin(env)  # tcp: (N, 4, 4) float64, base frame
         n, device = u.num_envs, u.device
-        self.ensure_memory(n, device)
-
-        tcp = se3.pose_from_pos_quat(frames.to_base_pose(u.agent.tcp_pose.raw_pose))  # (N, 4, 4) float64
         peg = se3.pose_from_pos_quat(frames.to_base_pose(u.peg.pose.raw_pose))
         cube = frames.to_base_position(u.cube.pose.p)
         goal = frames.to_base_position(u.goal_region.pose.p)
-        finger_width = u.agent.robot.get_qpos()[:, -2:].sum(-1).to(device)
+        finger_width = self.finger_width(u, device)
         tcp_pos, peg_pos = tcp[:, :3, 3], peg[:, :3, 3]
         peg_axis = peg[:, :3, 0]  # from the tail to the head
 
-        # is_grasping's contact forces survive env.reset() (see pickcube.py): also require closed
+        # is_grasping's contact forces survive env.reset() (see GraspingExpert.holds): also require closed
         # fingers and the TCP inside the peg's box.
         tcp_in_peg = (se3.pose_inverse(peg) @ tcp)[:, :3, 3].abs()
         in_hand = (
@@ -259,9 +245,9 @@ class PokeCubeExpert(GraspingExpert):
         grasped = u.agent.is_grasping(u.peg).to(device) & (finger_width < self.open_width) & in_hand
 
         # Grasp: top-down, fingers across the peg, TCP x along its axis (either way round).
-        tcp_yaw = _yaw(tcp[:, :3, :3])
+        tcp_yaw = yaw_of(tcp[:, :3, :3])
         peg_yaw = torch.atan2(peg_axis[:, 1], peg_axis[:, 0])
-        yaw_error = _wrap_half_turn(peg_yaw - tcp_yaw)
+        yaw_error = wrap_half_turn(peg_yaw - tcp_yaw)
         up = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64, device=device)
         head_dir = torch.nn.functional.normalize(peg_axis * (1 - up), dim=-1)  # horizontal
         grasp_rotation = _top_down(tcp_yaw + yaw_error, head_dir[:, :2], torch.full_like(tcp_yaw, self.grasp_lean))
@@ -290,7 +276,7 @@ class PokeCubeExpert(GraspingExpert):
         # Turn the peg about the vertical only: levelling a peg that tilted in the fingers would
         # rotate the hand about the grip, which only makes the peg pivot further.
         turn = torch.remainder(heading - peg_yaw + math.pi, 2 * math.pi) - math.pi  # the head leads: no half turns
-        peg_rotation = _yaw_rotation(turn) @ peg[:, :3, :3]
+        peg_rotation = yaw_rotation(turn) @ peg[:, :3, :3]
         peg_target = se3.make_pose(peg_rotation, head_target - self.peg_half_length * peg_rotation[:, :, 0])
         poke_target = peg_target @ se3.pose_inverse(peg) @ tcp
         poke_target = torch.where(done[:, None, None], tcp, poke_target)

@@ -26,35 +26,19 @@ import math
 import torch
 
 from lerobot_magic import se3
-from lerobot_magic.envs.maniskill import GRIPPER_CLOSED, GRIPPER_OPEN
-from lerobot_magic.experts.base import GraspingExpert, limit_step, pose_matrix_to_action
-from lerobot_magic.experts.pickcube import _TOP_DOWN, _wrap_quarter_turn, _yaw_rotation
+from lerobot_magic.experts.base import TOP_DOWN, GraspingExpert, wrap_half_turn, wrap_quarter_turn, yaw_of, yaw_rotation
 
 CUBE_SIZE = 0.04  # m, edge of every cube in both tasks
-
-
-def _wrap_half_turn(angle: torch.Tensor) -> torch.Tensor:
-    """Angle modulo 180 degrees into [-90, 90): the gripper is symmetric under a half turn."""
-    return torch.remainder(angle + math.pi / 2, math.pi) - math.pi / 2
-
-
-def _yaw(T: torch.Tensor) -> torch.Tensor:
-    return torch.atan2(T[:, 1, 0], T[:, 0, 0])
 
 
 class _PickAndPlaceExpert(GraspingExpert):
     """The pick-and-place routine shared by the stacking experts; subclasses say which cube goes where."""
 
-    max_translation_per_step = 0.03  # m; pd_ee_pose tracks this within a control step
-    max_rotation_per_step = 0.25  # rad
     pregrasp_height = 0.06  # m above the cube centre
     # TCP a little above the cube centre, so the fingertips stay clear of the cube it is placed on.
     grasp_height = 0.01
-    align_xy_tolerance = 0.008  # m; above the cube closely enough to descend
     align_yaw_tolerance = 0.08  # rad
-    grasp_z_tolerance = 0.008  # m; low enough to close
     close_duration = 6  # steps the gripper needs to close on a 4 cm cube
-    open_width = 0.07  # m finger separation counted as "open" (fully open is 0.08)
     in_hand_distance = 0.04  # m TCP-to-cube-centre distance of a cube held between the fingers
     fingertip_reach = 0.05  # m from the TCP to the middle of an open finger, along the closing axis
     finger_clearance = 0.05  # m from a fingertip to a neighbouring cube's centre (its corner reaches 0.028)
@@ -67,15 +51,6 @@ class _PickAndPlaceExpert(GraspingExpert):
     wrist_yaw_limit = 1.7  # rad of top-down TCP yaw; the last joint stops near +2.0 in this workspace
     retreat_height = 0.08  # m above the placed cube where the TCP waits
 
-    def _grasped(self, u, actor, tcp_pos: torch.Tensor, cube_pos: torch.Tensor, finger_width: torch.Tensor):
-        # is_grasping reads the contact forces of the last physics step, which survive env.reset():
-        # only trust it when the fingers are actually closed and the cube is between them.
-        return (
-            u.agent.is_grasping(actor).to(tcp_pos.device)
-            & (finger_width < self.open_width)
-            & ((tcp_pos - cube_pos).norm(dim=-1) < self.in_hand_distance)
-        )
-
     def _pick_and_place(
         self,
         tcp: torch.Tensor,
@@ -86,26 +61,26 @@ class _PickAndPlaceExpert(GraspingExpert):
         place_yaw: torch.Tensor,
         placed: torch.Tensor,
         obstacles: torch.Tensor,
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """TCP target pose (N, 4, 4) and gripper command (N,) that bring `cube` (N, 4, 4) to `target`
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """TCP target position (N, 3), rotation (N, 3, 3) and "gripper closed" (N,) that bring `cube` (N, 4, 4) to `target`
         (N, 3, the cube centre) with the TCP at `place_yaw` (N,; modulo a half turn) while placing.
         `placed` (N,) marks envs whose placement already holds: they only retreat. `obstacles`
         (N, K, 3) are the centres of the other cubes, which the fingers must not land on."""
         n, device = tcp.shape[0], tcp.device
         self.ensure_memory(n, device)
         tcp_pos, cube_pos = tcp[:, :3, 3], cube[:, :3, 3]
-        tcp_yaw = _yaw(tcp)
+        tcp_yaw = yaw_of(tcp)
         # Of the four equivalent grasp yaws (cube yaw + k * 90 deg) take the one nearest the current yaw,
         # unless its fingers would come down on a neighbouring cube and the other pair's would not.
-        nearest = _wrap_quarter_turn(_yaw(cube) - tcp_yaw)
-        other = _wrap_half_turn(nearest + math.pi / 2)
+        nearest = wrap_quarter_turn(yaw_of(cube) - tcp_yaw)
+        other = wrap_half_turn(nearest + math.pi / 2)
         clear_nearest = self._finger_clearance(cube_pos, tcp_yaw + nearest, obstacles)
         clear_other = self._finger_clearance(cube_pos, tcp_yaw + other, obstacles)
         use_other = (clear_nearest < self.finger_clearance) & (clear_other > clear_nearest)
         yaw_error = self._within_wrist(tcp_yaw, torch.where(use_other, other, nearest), math.pi / 2)
-        top_down = _TOP_DOWN.to(device)
-        grasp_rotation = _yaw_rotation(tcp_yaw + yaw_error) @ top_down
-        level_rotation = _yaw_rotation(tcp_yaw) @ top_down  # keep yaw, remove any tilt
+        top_down = TOP_DOWN.to(device)
+        grasp_rotation = yaw_rotation(tcp_yaw + yaw_error) @ top_down
+        level_rotation = yaw_rotation(tcp_yaw) @ top_down  # keep yaw, remove any tilt
 
         up = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64, device=device)
         pregrasp_pos = cube_pos + self.pregrasp_height * up
@@ -119,7 +94,7 @@ class _PickAndPlaceExpert(GraspingExpert):
         # Where the held cube should go next: up to the carrying height, over the target, then down.
         release_pos = target + self.release_clearance * up
         carry_z = target[:, 2:] + self.carry_height
-        place_yaw_error = self._within_wrist(tcp_yaw, _wrap_half_turn(place_yaw - tcp_yaw), math.pi)
+        place_yaw_error = self._within_wrist(tcp_yaw, wrap_half_turn(place_yaw - tcp_yaw), math.pi)
         target_xy_error = (cube_pos[:, :2] - target[:, :2]).norm(dim=-1)
         over_target = (target_xy_error < self.over_target_tolerance) & (place_yaw_error.abs() < self.place_yaw_tolerance)
         cube_goal = torch.where(over_target[:, None], release_pos, torch.cat([target[:, :2], carry_z], dim=-1))
@@ -131,19 +106,11 @@ class _PickAndPlaceExpert(GraspingExpert):
         )
 
         # Targets per phase, chosen with masks so every env is handled in the same tensor ops.
-        target_pos = pregrasp_pos.clone()
-        target_rot = grasp_rotation.clone()
-        # Too low to slide over to the cube without pushing it: rise vertically first.
-        low_and_off = ~aligned & (tcp_pos[:, 2] < pregrasp_pos[:, 2] - 0.02) & (xy_error > 0.02)
-        rise_pos = torch.cat([tcp_pos[:, :2], pregrasp_pos[:, 2:]], dim=-1)
-        target_pos = torch.where(low_and_off[:, None], rise_pos, target_pos)
-        target_pos = torch.where(aligned[:, None], grasp_pos, target_pos)
-        # Squeezing: hold where we are (re-centred on the cube in xy would drag it).
-        target_pos = torch.where(squeezing[:, None], tcp_pos, target_pos)
-        target_rot = torch.where(squeezing[:, None, None], tcp[:, :3, :3], target_rot)
+        target_pos, target_rot = self.approach_targets(tcp, pregrasp_pos, grasp_pos, grasp_rotation, aligned,
+                                                       xy_error, squeezing)
         # Carry: the cube-in-hand offset is constant, so shift the TCP by the cube's error.
         target_pos = torch.where(carry[:, None], tcp_pos + (cube_goal - cube_pos), target_pos)
-        place_rotation = _yaw_rotation(tcp_yaw + place_yaw_error) @ top_down
+        place_rotation = yaw_rotation(tcp_yaw + place_yaw_error) @ top_down
         target_rot = torch.where(carry[:, None, None], place_rotation, target_rot)
         # Release: open in place, so the cube drops straight down onto its support.
         target_pos = torch.where(release[:, None], tcp_pos, target_pos)
@@ -155,12 +122,7 @@ class _PickAndPlaceExpert(GraspingExpert):
         reopen = ~closing & ~grasped & (finger_width <= self.open_width)
         target_pos = torch.where(reopen[:, None], tcp_pos, target_pos)
 
-        gripper = torch.where(
-            (closing | grasped) & ~release,
-            torch.full((n,), GRIPPER_CLOSED, dtype=torch.float64, device=device),
-            torch.full((n,), GRIPPER_OPEN, dtype=torch.float64, device=device),
-        )
-        return se3.make_pose(target_rot, target_pos), gripper
+        return target_pos, target_rot, (closing | grasped) & ~release
 
     def _within_wrist(self, tcp_yaw: torch.Tensor, yaw_error: torch.Tensor, period: float) -> torch.Tensor:
         """`yaw_error` shifted by one `period` (a symmetry of the grasp) where it would turn the TCP past
@@ -174,10 +136,6 @@ class _PickAndPlaceExpert(GraspingExpert):
         closing = torch.stack([torch.sin(grasp_yaw), -torch.cos(grasp_yaw)], dim=-1)  # TCP y of the grasp
         fingers = cube_pos[:, None, :2] + self.fingertip_reach * torch.stack([closing, -closing], dim=1)  # (N, 2, 2)
         return torch.cdist(fingers, obstacles[:, :, :2]).flatten(1).min(dim=-1).values
-
-    def _command(self, tcp: torch.Tensor, target: torch.Tensor, gripper: torch.Tensor) -> torch.Tensor:
-        command = limit_step(tcp, target, self.max_translation_per_step, self.max_rotation_per_step)
-        return pose_matrix_to_action(command, gripper)
 
 
 class StackCubeExpert(_PickAndPlaceExpert):
@@ -196,9 +154,9 @@ class StackCubeExpert(_PickAndPlaceExpert):
         tcp = se3.pose_from_pos_quat(frames.to_base_pose(u.agent.tcp_pose.raw_pose))  # (N, 4, 4) float64
         cube_a = se3.pose_from_pos_quat(frames.to_base_pose(u.cubeA.pose.raw_pose))
         cube_b = frames.to_base_position(u.cubeB.pose.p)
-        finger_width = u.agent.robot.get_qpos()[:, -2:].sum(-1).to(tcp.device)
+        finger_width = self.finger_width(u, tcp.device)
         pos_a = cube_a[:, :3, 3]
-        grasped = self._grasped(u, u.cubeA, tcp[:, :3, 3], pos_a, finger_width)
+        grasped = self.holds(u, u.cubeA, tcp[:, :3, 3], pos_a, finger_width, self.in_hand_distance)
 
         target = cube_b + torch.tensor([0.0, 0.0, CUBE_SIZE], dtype=torch.float64, device=tcp.device)
         offset = pos_a - target
@@ -207,8 +165,8 @@ class StackCubeExpert(_PickAndPlaceExpert):
             & (offset[:, :2].norm(dim=-1) < self.stacked_xy_tolerance)
             & (offset[:, 2].abs() < self.stacked_z_tolerance)
         )
-        pose, gripper = self._pick_and_place(tcp, cube_a, grasped, finger_width, target, _yaw(tcp), placed, cube_b[:, None])
-        return self._command(tcp, pose, gripper)
+        return self.command(tcp, *self._pick_and_place(tcp, cube_a, grasped, finger_width, target, yaw_of(tcp), placed,
+                                                       cube_b[:, None]))
 
 
 class StackPyramidExpert(_PickAndPlaceExpert):
@@ -231,15 +189,15 @@ class StackPyramidExpert(_PickAndPlaceExpert):
         cube_a = se3.pose_from_pos_quat(frames.to_base_pose(u.cubeA.pose.raw_pose))
         cube_b = se3.pose_from_pos_quat(frames.to_base_pose(u.cubeB.pose.raw_pose))
         cube_c = se3.pose_from_pos_quat(frames.to_base_pose(u.cubeC.pose.raw_pose))
-        finger_width = u.agent.robot.get_qpos()[:, -2:].sum(-1).to(tcp.device)
+        finger_width = self.finger_width(u, tcp.device)
         tcp_pos = tcp[:, :3, 3]
         pos_a, pos_b, pos_c = cube_a[:, :3, 3], cube_b[:, :3, 3], cube_c[:, :3, 3]
-        grasped_a = self._grasped(u, u.cubeA, tcp_pos, pos_a, finger_width)
-        grasped_c = self._grasped(u, u.cubeC, tcp_pos, pos_c, finger_width)
+        grasped_a = self.holds(u, u.cubeA, tcp_pos, pos_a, finger_width, self.in_hand_distance)
+        grasped_c = self.holds(u, u.cubeC, tcp_pos, pos_c, finger_width, self.in_hand_distance)
 
         # Stage 1: red beside green. Of green's four face normals, take the one pointing most towards
         # red whose slot is not covered by blue; red goes there with its faces aligned to green's.
-        yaw_b = _yaw(cube_b)
+        yaw_b = yaw_of(cube_b)
         normals_yaw = yaw_b[:, None] + torch.arange(4, device=tcp.device) * (math.pi / 2)  # (N, 4)
         normals = torch.stack([torch.cos(normals_yaw), torch.sin(normals_yaw)], dim=-1)  # (N, 4, 2)
         slots = pos_b[:, None, :2] + (CUBE_SIZE + self.side_gap) * normals
@@ -277,5 +235,5 @@ class StackPyramidExpert(_PickAndPlaceExpert):
         place_yaw = torch.where(beside, along_yaw, slot_yaw)
         placed = beside & on_top
         obstacles = torch.where(beside[:, None, None], torch.stack([pos_a, pos_b], 1), torch.stack([pos_b, pos_c], 1))
-        pose, gripper = self._pick_and_place(tcp, cube, grasped, finger_width, target, place_yaw, placed, obstacles)
-        return self._command(tcp, pose, gripper)
+        return self.command(tcp, *self._pick_and_place(tcp, cube, grasped, finger_width, target, place_yaw, placed,
+                                                       obstacles))
