@@ -16,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from lerobot_magic.scripts.cli import parse_config
+from lerobot_magic.scripts.cli import parse_config, save_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,6 +32,7 @@ class VJPConfig:
 
 def main() -> None:
     cfg = parse_config(VJPConfig, "benchmarks/coupling_vjp.py")
+    save_config(cfg, Path("outputs/benchmarks") / "coupling_vjp_config.json")
     import lerobot_policy_magic  # noqa: F401
     from lerobot.policies.factory import make_pre_post_processors
     from lerobot_policy_magic import MagicPolicy

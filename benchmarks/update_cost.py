@@ -28,7 +28,7 @@ from torch import nn
 import lerobot_policy_magic  # noqa: F401
 from lerobot_policy_magic import MagicConfig
 
-from lerobot_magic.scripts.cli import parse_config
+from lerobot_magic.scripts.cli import parse_config, save_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -107,6 +107,7 @@ def count_flops(step) -> int:
 
 def main() -> None:
     cfg = parse_config(CostConfig, "benchmarks/update_cost.py")
+    save_config(cfg, Path("outputs/benchmarks") / f"{cfg.name}_config.json")
     torch.set_num_threads(cfg.num_threads)
     torch.manual_seed(0)
     cfg.policy.warmup_steps = 0  # the coupling decides from the first update: its full cost is timed

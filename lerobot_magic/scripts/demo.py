@@ -22,7 +22,7 @@ from pathlib import Path
 
 
 from lerobot_magic.data.shipped import missing_dataset_hint, shipped_dataset
-from lerobot_magic.scripts.cli import parse_config
+from lerobot_magic.scripts.cli import parse_config, save_config
 
 
 @dataclass
@@ -140,6 +140,7 @@ def run_demo(cfg: DemoConfig) -> dict:
     if cfg.output_dir.exists():
         shutil.rmtree(cfg.output_dir)
     cfg.output_dir.mkdir(parents=True)
+    save_config(cfg, cfg.output_dir / "demo_config.json")
 
     checkpoint = train(cfg)
     if cfg.trainer == "magic-train":
