@@ -124,6 +124,10 @@ def plot(report: dict, path: Path) -> None:
         mean = np.array([p[metric]["mean"] for p in report["curve"]]) * 100
         std = np.array([p[metric]["std"] for p in report["curve"]]) * 100
         ax.errorbar(n, mean, yerr=std, marker="o", capsize=4, label=metric)
+    for point in report["curve"]:  # points reused from another run (peers.py) trained for a wall clock
+        if report["steps"] and any(st != report["steps"] for st in point["steps"]):
+            ax.annotate(f"{min(point['steps'])}-{max(point['steps'])} steps", (point["num_demos"], 3),
+                        ha="center", fontsize=7)
     ax.set_xscale("log")
     ax.set_xticks(n, [str(v) for v in n])
     ax.set_ylim(0, 105)
