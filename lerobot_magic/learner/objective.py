@@ -54,16 +54,6 @@ class SegmentBatch:
     def __len__(self) -> int:
         return self.reward.shape[0]
 
-    def rows(self, mask: Tensor) -> "SegmentBatch":
-        """The sub-batch of the rows where `mask` (B,) is set."""
-        pick = lambda x: None if x is None else x[mask]  # noqa: E731
-        return SegmentBatch(obs={k: v[mask] for k, v in self.obs.items()},
-                            next_obs={k: v[mask] for k, v in self.next_obs.items()},
-                            tau=self.tau[mask], subgoal=self.subgoal[mask], reward=self.reward[mask],
-                            num_steps=self.num_steps[mask], terminated=self.terminated[mask],
-                            expert=self.expert[mask], tau_shifted=pick(self.tau_shifted),
-                            tau_expert=pick(self.tau_expert), next_subgoal=pick(self.next_subgoal))
-
     # ------------------------------------------------------------------ adapters
     @classmethod
     def from_lerobot(cls, batch: dict[str, Tensor], obs_keys: list[str], horizon: int, time_shift: int,
