@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 from torch import nn
 
 
@@ -20,3 +22,17 @@ def mlp(in_dim: int, hidden_dim: int, out_dim: int, num_layers: int = 2, spectra
         d = hidden_dim
     layers.append(wrap(nn.Linear(d, out_dim)))
     return nn.Sequential(*layers)
+
+
+@contextmanager
+def frozen(module: nn.Module):
+    """Gradients flow through `module` to its inputs but not into its weights (an actor's -Q term must
+    move the actor, not raise the critic); the previous requires_grad flags come back afterwards."""
+    params = [p for p in module.parameters() if p.requires_grad]
+    for p in params:
+        p.requires_grad_(False)
+    try:
+        yield module
+    finally:
+        for p in params:
+            p.requires_grad_(True)

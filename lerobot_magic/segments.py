@@ -80,3 +80,31 @@ def interpolation_prior(tcp_pose: Tensor, g: Tensor, horizon: int) -> Tensor:
     pos = frac[None, :, None] * g[:, None, :3]  # relative positions: the TCP is the origin
     grip = g[:, None, 9:10].expand(B, horizon, 1)
     return torch.cat([pos, se3.matrix_to_rotation_6d(R_path), grip], dim=-1)
+
+
+TANGENT_DIM = 7  # translation (3), rotation so(3) (3), gripper (1): the directions a subgoal can move
+
+
+def canonical_subgoal(g: Tensor) -> Tensor:
+    """g as the robot executes it: the 6-D rotation orthonormalised (Gram-Schmidt) and the gripper
+    binarised to +-1. Demo subgoals are exact; a Brain sample is not, and critics that saw raw samples
+    beside exact demo subgoals could tell the two apart by that alone. The gripper's sign passes the
+    gradient straight through, so Q(s, canonical_subgoal(g)) still has a gripper derivative."""
+    rot6 = se3.matrix_to_rotation_6d(se3.rotation_6d_to_matrix(g[..., 3:9]))
+    grip = g[..., 9:10]
+    grip = grip + (torch.where(grip >= 0, 1.0, -1.0) - grip).detach()
+    return torch.cat([g[..., :3], rot6, grip], dim=-1)
+
+
+def tangent_covector(g: Tensor, covector: Tensor) -> Tensor:
+    """A covector of the 10-D subgoal (a gradient, or a direction pulled back through the Muscle)
+    expressed in the 7-D tangent chart at g: g(delta) = (x + delta_x, R exp(delta_w), grip + delta_grip),
+    covector_delta = (d g / d delta)^T covector at delta = 0. The three 6-D directions that Gram-Schmidt
+    ignores do not exist in this chart, so cosines between covectors compare only real motions."""
+    g = g.detach()
+    delta = torch.zeros(*g.shape[:-1], TANGENT_DIM, dtype=g.dtype, device=g.device, requires_grad=True)
+    with torch.enable_grad():
+        R = se3.rotation_6d_to_matrix(g[..., 3:9]) @ se3.axis_angle_to_matrix(delta[..., 3:6])
+        moved = torch.cat([g[..., :3] + delta[..., :3], se3.matrix_to_rotation_6d(R), g[..., 9:10] + delta[..., 6:7]], -1)
+        (out,) = torch.autograd.grad(moved, delta, grad_outputs=covector.detach())
+    return out

@@ -48,7 +48,11 @@ def test_every_preset_plays_and_logs(tmp_path, preset):
     if preset in ("A0", "A2", "A3", "A5", "A6", "A7"):
         assert policy.config.coupling == {"A5": "threshold", "A6": "advantage"}.get(preset, "agreement")
     if preset in ("A0", "A2", "A5", "A6", "A7"):
-        assert "teacher/ebm_margin_learner" in last  # the Learner's own segments are negatives
+        assert "teacher/ebm_margin_learner" not in last  # the Learner's segments are no negatives by default
+    if preset not in ("A9", "A10"):  # FQL: the one-step policy acts and climbs Q_shaped
+        assert policy.config.brain_actor == "one_step" and "brain/q_loss" in last and "brain/distill_loss" in last
+    else:
+        assert policy.config.brain_actor == "flow" and "brain/q_loss" not in last
     if preset == "A0":
         assert betas[0] == 0.5 and any(b != 0.5 for b in betas[1:])  # warm-up beta_0, then the coupling
         ratios = [r["learner/lr"] / r["teacher/lr"] for r in rows]
@@ -131,11 +135,11 @@ def test_non_finite_reward_stops_the_run_and_keeps_the_last_checkpoint(tmp_path,
         return result
 
     monkeypatch.setattr(SegmentEnv, "run_segment", corrupted)
-    with pytest.raises(NonFiniteError, match="non-finite reward .* at env step 64"):
-        Game(tiny_game(tmp_path, save_freq=32)).run()
+    with pytest.raises(NonFiniteError, match="non-finite reward .* at env step 32"):
+        Game(tiny_game(tmp_path, save_freq=16)).run()
     checkpoint = last_checkpoint(tmp_path)
-    assert checkpoint.name == "000000064"  # saved after the 4th segment; the 5th brought the NaN
-    assert load_game_state(checkpoint)["state"]["env_step"] == 64
+    assert checkpoint.name == "000000032"  # 8-step decisions: saved after the 4th; the 5th brought the NaN
+    assert load_game_state(checkpoint)["state"]["env_step"] == 32
     load_policy(checkpoint)
     assert not list((tmp_path / "checkpoints").glob(".tmp-*"))
 

@@ -15,8 +15,9 @@ from lerobot_magic.game.config import GameConfig
 from lerobot_magic.game.players import Players
 from lerobot_magic.game.presets import build_configs
 from lerobot_magic.game.replay import demo_transitions
-from lerobot_magic.learner.objective import (LearnerObjective, SegmentBatch, bootstrap_discount, critic_loss,
-                                             learner_loss, segment_outcome)
+from lerobot_magic.learner.objective import (LearnerObjective, SegmentBatch, actor_loss, bootstrap_discount,
+                                             critic_loss, learner_loss, segment_outcome)
+from lerobot_magic.segments import canonical_subgoal, tangent_covector
 from lerobot_magic.teacher.signal import NoTeacher, OracleTeacher, teacher_signal
 from lerobot_policy_magic import MagicConfig
 
@@ -86,20 +87,68 @@ def test_td_targets_follow_the_rule(tiny):
     assert info["teacher/reward_mean"] == 0.0 and loss.item() == pytest.approx(2 * info["critic/q_task_loss"], rel=1e-5)
 
 
-def test_only_expert_rows_teach_the_brain_and_the_muscle(tiny):
+def test_only_expert_rows_teach_the_flow_brain_and_the_muscle(tiny):
     policy, _ = tiny
     batch = hand_batch(policy, expert=torch.zeros(4, dtype=torch.bool))
     policy.zero_grad(set_to_none=True)
     loss, info = learner_loss(policy, batch, LearnerObjective(actor="bc"), NoTeacher(), step=0)
-    assert info["brain/loss"] == 0.0 and info["muscle/loss"] == 0.0
+    assert info["brain/loss"] == 0.0 and info["muscle/loss"] == 0.0 and info["brain/distill_loss"] > 0
     loss.backward()
-    assert all(p.grad is None or not p.grad.any() for p in [*policy.brain.parameters(), *policy.muscle.parameters()])
+    cloned = [*policy.brain.velocity.parameters(), *policy.muscle.parameters()]
+    assert all(p.grad is None or not p.grad.any() for p in cloned)
+    # the one-step policy is distilled from the flow at every state, expert or not (FQL)
+    assert all(p.grad is not None and p.grad.any() for p in policy.brain.one_step.parameters())
     assert any(p.grad is not None and p.grad.any() for p in policy.critic.q_task.parameters())
     policy.zero_grad(set_to_none=True)
-    _, info = learner_loss(policy, hand_batch(policy), LearnerObjective(actor="critic"), NoTeacher(), step=0)
-    assert info["brain/loss"] > 0 and 0.0 < info["brain/weights_ess"] <= 1.0 and info["brain/q_spread"] >= 0.0
+    _, info = learner_loss(policy, hand_batch(policy), LearnerObjective(actor="isfm"), NoTeacher(), step=0)
+    assert info["brain/isfm_loss"] > 0 and 0.0 < info["brain/weights_ess"] <= 1.0 and info["brain/q_spread"] >= 0.0
     with pytest.raises(ValueError, match="actor must be one of"):
         LearnerObjective(actor="greedy")
+
+
+def test_fql_actor_climbs_q_shaped_without_raising_the_critic(tiny):
+    """The -Q term moves the one-step policy along grad_g Q_shaped, never the critic's weights; with the
+    distillation off, a few steps raise Q_shaped(s, mu(s, z)) for fixed z."""
+    policy, _ = tiny
+    policy = copy.deepcopy(policy)
+    batch = hand_batch(policy, B=32)
+    s = policy.encode(batch.obs).detach()
+    critic_before = {k: v.clone() for k, v in policy.critic.state_dict().items()}
+    objective = LearnerObjective(actor="fql", distill_weight=0.0)
+    z = torch.randn(32, 10)
+    q_of = lambda: policy.critic.q_shaped(s, policy.brain.act(s, z)).mean().item()  # noqa: E731
+    q_start = q_of()
+    opt = torch.optim.Adam(policy.brain.one_step.parameters(), lr=1e-3)
+    for _ in range(20):
+        opt.zero_grad()
+        loss, info = actor_loss(policy, batch, s, objective)
+        loss.backward()
+        assert all(p.grad is None or not p.grad.any() for p in policy.critic.parameters())
+        assert all(p.requires_grad for p in policy.critic.q_shaped.parameters())  # unfrozen afterwards
+        opt.step()
+    assert q_of() > q_start and "brain/q_loss" in info
+    _, info = actor_loss(policy, batch, s, dataclasses.replace(objective, q_warmup=5), step=4)
+    assert "brain/q_loss" not in info  # during the warm-up the critic is not used yet
+    for k, v in policy.critic.state_dict().items():
+        assert torch.equal(v, critic_before[k]), k
+
+
+def test_subgoals_are_scored_as_executed_and_compared_in_the_tangent_chart():
+    g = torch.tensor([[0.1, -0.2, 0.3, 2.0, 0.1, 0.0, 0.3, 0.5, 0.1, 0.7]], requires_grad=True)
+    c = canonical_subgoal(g)
+    assert c[0, 9] == 1.0 and torch.allclose(c[0, 3:6].norm(), torch.tensor(1.0))
+    assert torch.allclose(canonical_subgoal(c), c)  # idempotent: demo subgoals are already canonical
+    (c[0, 9] * 3).backward()
+    assert g.grad[0, 9] == 3.0  # the gripper's sign passes the gradient straight through
+    # a covector along the directions Gram-Schmidt ignores (scaling the first column) is zero in the chart
+    g0 = canonical_subgoal(g.detach())
+    null = torch.zeros(1, 10)
+    null[0, 3:6] = g0[0, 3:6]
+    assert tangent_covector(g0, null).abs().max() < 1e-5
+    # translation and gripper covectors pass unchanged
+    move = torch.zeros(1, 10)
+    move[0, [0, 9]] = torch.tensor([2.0, -1.0])
+    assert torch.allclose(tangent_covector(g0, move), torch.tensor([[2.0, 0, 0, 0, 0, 0, -1.0]]), atol=1e-6)
 
 
 def test_teacher_signals():
@@ -129,12 +178,13 @@ def test_lerobot_batches_and_replay_rows_are_the_same_transitions(tiny, state_da
     delta = lerobot_delta_indices(policy)
     frames = torch.arange(len(dataset))
     offline = SegmentBatch.from_lerobot(InMemoryBatches(dataset, delta).batch(frames), policy.obs_keys, c.horizon,
-                                        c.time_shift, c.gamma, c.position_scale)
+                                        c.time_shift, c.gamma, c.position_scale, c.n_action_steps)
     rows = demo_transitions(state_dataset_root, "local/pickcube_state", c.horizon, c.time_shift, c.gamma,
-                            c.position_scale, policy.obs_keys)
+                            c.position_scale, policy.obs_keys, decision_steps=c.n_action_steps)
     online = SegmentBatch.from_replay(rows, lambda r, prefix: {k[len(prefix):]: v for k, v in r.items()
                                                                if k.startswith(prefix)})
     assert offline.terminated.any() and (~offline.terminated).any()
+    assert offline.num_steps.max() == c.n_action_steps < c.horizon == offline.tau.shape[1]  # plan H, run n
     for name in ("reward", "num_steps", "terminated", "expert"):
         assert torch.equal(getattr(offline, name), getattr(online, name)), name
     for name in ("tau", "tau_shifted", "subgoal"):
@@ -166,6 +216,8 @@ def test_presets_build_new_configs_and_keep_the_architecture(tiny):
     built_game, built, description = build_configs(game, config)
     assert (built.coupling, built_game.teacher, built.warmup_steps) == ("none", "none", 7) and "no Teacher" in description
     assert (config.coupling, game.teacher) == ("agreement", "learned")  # the inputs are left as they were
+    assert built.brain_actor == "one_step" and config.brain_actor == "flow"  # fql improves (so acts with) mu
+    assert build_configs(GameConfig(preset="A9"), config)[1].brain_actor == "flow"
     _, a3, _ = build_configs(GameConfig(preset="A3"), config)
     policy.use_config(a3)
     assert policy.teacher.weights.lambda_ebm == 0.0 and policy.config is a3
@@ -174,3 +226,37 @@ def test_presets_build_new_configs_and_keep_the_architecture(tiny):
         policy.use_config(dataclasses.replace(config, hidden_dim=64))
     with pytest.raises(ValueError, match="unknown preset"):
         build_configs(GameConfig(preset="A8"), config)
+
+
+def test_best_of_n_acting_picks_the_highest_q_shaped(tiny):
+    policy, _ = tiny
+    policy = copy.deepcopy(policy)
+    target = canonical_subgoal(torch.randn(1, 10))
+
+    class Closeness(torch.nn.Module):  # Q_shaped = -|g - target|^2 on both heads
+        def forward(self, s, g):
+            return -(canonical_subgoal(g) - target).pow(2).sum(-1).expand(2, -1)
+
+    policy.critic.q_shaped = Closeness()
+    s = torch.randn(64, policy.config.feature_dim)
+    torch.manual_seed(0)
+    one = policy.choose_subgoal(s)
+    policy.use_config(dataclasses.replace(policy.config, subgoal_candidates=16))
+    torch.manual_seed(0)
+    best = policy.choose_subgoal(s)
+    assert best.shape == one.shape == (64, 10)
+    assert torch.allclose(best, canonical_subgoal(best))  # candidates are canonical too
+    distance = lambda g: (g - target).pow(2).sum(-1)  # noqa: E731
+    assert distance(best).mean() < distance(one).mean()
+
+
+def test_a_time_out_ends_the_value_unless_told_to_bootstrap():
+    rows = {"obs/x": torch.zeros(3, 1), "next_obs/x": torch.zeros(3, 1), "tau": torch.zeros(3, 16, 10),
+            "subgoal": torch.zeros(3, 10), "reward": torch.tensor([1.0, 0.0, 0.0]), "num_steps": torch.tensor([3, 8, 5]),
+            "terminated": torch.tensor([True, False, False]), "truncated": torch.tensor([False, False, True]),
+            "expert": torch.zeros(3, dtype=torch.bool)}
+    identity = lambda r, prefix: {k[len(prefix):]: v for k, v in r.items() if k.startswith(prefix)}  # noqa: E731
+    finite = SegmentBatch.from_replay(rows, identity, timeout_bootstraps=False)
+    assert finite.terminated.tolist() == [True, False, True]  # success within the step budget
+    assert SegmentBatch.from_replay(rows, identity).terminated.tolist() == [True, False, False]
+    assert bootstrap_discount(finite.num_steps, finite.terminated, 0.5).tolist() == [0.0, 0.5**8, 0.0]

@@ -8,7 +8,7 @@ from pathlib import Path
 from lerobot.configs.default import WandBConfig
 
 from lerobot_magic.data.shipped import missing_dataset_hint, shipped_dataset
-from lerobot_magic.learner.objective import ACTORS  # ISFM weighted by Q_shaped, or BC on D_E (A9, A10)
+from lerobot_magic.learner.objective import ACTORS  # FQL on Q_shaped, ISFM, or BC on D_E (A9, A10)
 from lerobot_magic.teacher.signal import TEACHER_SIGNALS as TEACHERS  # learned, scripted expert (A4), none
 QUERIES = ("none", "random", "thrifty", "dagger")  # when the scripted expert is asked (see interventions.py)
 RERUN_MODES = ("spawn", "save", "off")
@@ -44,6 +44,7 @@ class GameConfig:
     env: GameEnvConfig = field(default_factory=GameEnvConfig)
     dataset_root: Path = field(default_factory=shipped_dataset)  # expert demos: D_E and the demo replay
     dataset_repo_id: str = "local/pickcube_state"
+    num_demos: int | None = None  # D_E = the first N episodes of the dataset (None: all), as magic-train's flag
     output_dir: Path = Path("outputs/finetune")
     resume: bool = False  # continue from output_dir/checkpoints/last
     preset: str = "A0"  # one of lerobot_magic.game.presets.PRESETS, or "custom" to use the fields below as given
@@ -53,18 +54,24 @@ class GameConfig:
     # --- the clock ---
     env_steps: int = 20_000  # total env steps (all sub-envs) of the run
     learning_starts: int = 256  # env steps of online data before the first update
-    updates_per_segment: int = 2  # Learner updates per executed segment (per sub-env)
+    updates_per_segment: int = 2  # Learner updates per decision (per sub-env)
+    # A time-out ends the value (False) or bootstraps (True). False: Q_task estimates success within the
+    # task's step budget, which evaluation counts; failing episodes then teach the critic at once instead
+    # of through a long chain of bootstraps from an optimistic offline critic (DESIGN.md).
+    timeout_bootstraps: bool = False
 
     # --- Learner ---
     batch_size: int = 128
     demo_fraction: float = 0.5  # share of each Learner batch drawn from D_E (the rest from the online buffer)
     learner_lr: float = 3e-4  # alpha^L_0
     learner_kappa: float = 0.9  # alpha^L_n = alpha^L_0 / (1 + n / schedule_n0)^learner_kappa
-    alpha: float = 1.0  # entropy temperature of the ISFM actor (> 0, Proposition 1) ...
+    subgoal_candidates: int = 1  # act with the best of this many Brain samples by Q_shaped (1: the sample itself)
+    distill_weight: float = 10.0  # fql actor: pull of the one-step policy towards the flow Brain (FQL's alpha)
+    alpha: float = 1.0  # isfm actor: entropy temperature (> 0, Proposition 1) ...
     alpha_relative: bool = True  # ... in units of the batch's mean spread (std) of Q among a state's candidates
-    actor_candidates: int = 4  # Brain samples per state weighed against the buffer's subgoal
+    actor_candidates: int = 4  # isfm actor: Brain samples per state weighed against the buffer's subgoal
     finetune_muscle: bool = True  # keep fitting the Muscle to D_E's segments while it executes
-    warmup_steps: int = 200  # N_warm: Learner updates with beta = beta_0 before the coupling decides
+    warmup_steps: int = 200  # N_warm: Learner updates with beta = beta_0 (and no -Q actor term) before the critic is used
     grad_clip_norm: float = 10.0
     replay_capacity: int = 100_000  # online segments kept
 
@@ -74,11 +81,13 @@ class GameConfig:
     teacher_lr: float = 1e-3  # alpha^T_0
     teacher_kappa: float = 0.6  # < learner_kappa, so alpha^L_n / alpha^T_n -> 0
     schedule_n0: float = 5000.0
-    learner_negatives: bool = True  # the Learner's own segment at each expert state joins the K negatives
+    # The Learner's own segment at each expert state as a fifth negative (not in the paper): it made the
+    # Teacher a discriminator of the Learner's style (InfoNCE accuracy 1.0, R_T saturated; DESIGN.md).
+    learner_negatives: bool = False
 
     # --- set by the preset (see presets.py) ---
     teacher: str = "learned"
-    actor: str = "critic"
+    actor: str = "fql"
     queries: str = "none"
 
     # --- interventions and expert queries ---
@@ -115,8 +124,12 @@ class GameConfig:
                                      ("queries", self.queries, QUERIES), ("rerun", self.rerun, RERUN_MODES)):
             if value not in allowed:
                 raise ValueError(f"--{name} must be one of {allowed}; got {value!r}")
+        if self.num_demos is not None and self.num_demos < 1:
+            raise ValueError(f"--num_demos must be >= 1 or None; got {self.num_demos}")
         if not 0.0 <= self.demo_fraction <= 1.0:
             raise ValueError(f"--demo_fraction must be in [0, 1]; got {self.demo_fraction}")
+        if self.distill_weight < 0:
+            raise ValueError(f"--distill_weight must be >= 0; got {self.distill_weight}")
         if self.alpha <= 0:
             raise ValueError(f"--alpha (entropy temperature) must be > 0 (Proposition 1); got {self.alpha}")
         if self.teacher_steps < 1 and self.teacher == "learned":

@@ -1,9 +1,10 @@
 """`run_game`: the online game, from an offline checkpoint (or from scratch) to a fine-tuned policy.
 
-Per segment: the Learner decides (Eye -> Brain -> Muscle), the expert may be asked (lookahead for the
-oracle Teacher and DAgger's labels, a takeover for interventions), the env executes the segment, the
-transition goes to the online buffer (and to D_E when an expert made it), rerun gets beta_t and the
-segment, then `updates_per_segment` Learner updates run, each followed by N_T Teacher updates.
+Per decision: the Learner decides (Eye -> Brain -> Muscle), the expert may be asked (lookahead for the
+oracle Teacher and DAgger's labels, a takeover for interventions), the env runs n_action_steps of the
+segment (a takeover its whole segment), the transition goes to the online buffer (and to D_E when an
+expert made it), rerun gets beta_t and the segment, then `updates_per_segment` Learner updates run
+(per decision), each followed by N_T Teacher updates.
 """
 
 from __future__ import annotations
@@ -96,7 +97,7 @@ class Game:
         self.obs_keys = self.policy.obs_keys
 
         demos = demo_transitions(cfg.dataset_root, cfg.dataset_repo_id, c.horizon, c.time_shift, c.gamma,
-                                 c.position_scale, self.obs_keys)
+                                 c.position_scale, self.obs_keys, cfg.num_demos, decision_steps=c.n_action_steps)
         num_demo_rows = len(demos["reward"])
         self.expert_buffer = SegmentReplay(num_demo_rows + (cfg.query_budget if cfg.query_budget >= 0
                                                             else cfg.replay_capacity))
@@ -195,15 +196,21 @@ class Game:
                 success = self.players.success_estimate(decision.features, decision.subgoal)
             takeover = self.gate.takeover(n, novelty, success)
 
+        # The Learner's plan runs for n_action_steps, then it decides again (as evaluate_policy and a robot
+        # run it); an expert's takeover runs its whole segment, which becomes a D_E positive.
         remaining = cfg.env_steps - self.state["env_step"]
-        result = env.run_segment(decision.actions, takeover, max_steps=max(1, -(-remaining // n)))
+        steps = c.horizon if takeover.any() else c.n_action_steps
+        result = env.run_segment(decision.actions, takeover, max_steps=min(steps, max(1, -(-remaining // n))))
         check_finite("reward", result.rewards, f" at env step {self.state['env_step']}")
         next_obs = to_tensor_obs({k: result.next_obs[k] for k in self.obs_keys})
         took_over = torch.from_numpy(result.took_over)
-        tau_exec = actions_to_segment(torch.from_numpy(result.actions), obs[OBS_TCP_POSE], c.position_scale)
+        # A row stores the segment that was chosen: the Learner's whole plan, or what the expert executed.
+        planned = torch.where(took_over[:, None, None], torch.from_numpy(result.actions),
+                              torch.from_numpy(decision.actions))
+        tau_exec = actions_to_segment(planned, obs[OBS_TCP_POSE], c.position_scale)
         subgoal = torch.where(took_over[:, None], subgoal_of(tau_exec), decision.subgoal.cpu())
         rows = make_transitions(
-            obs, torch.from_numpy(result.actions), subgoal, torch.from_numpy(result.rewards),
+            obs, planned, subgoal, torch.from_numpy(result.rewards),
             torch.from_numpy(result.num_steps), torch.from_numpy(result.terminated), torch.from_numpy(result.truncated),
             next_obs, expert=took_over, intervention=took_over, time_shift=c.time_shift, gamma=c.gamma,
             position_scale=c.position_scale, tau_expert=tau_expert)

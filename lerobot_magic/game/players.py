@@ -6,11 +6,11 @@ Learner update (slow, alpha^L_n), on a batch mixed from D_E and the online buffe
   - dual critic on segment transitions: Q_task <- R_env,  Q_shaped <- R_env + beta_t R_T, with beta_t
     per sample from the coupling at the batch's (s, g); bootstrap with gamma^(steps executed) unless the
     segment ended by termination (truncation bootstraps);
-  - Brain: importance-sampling flow matching (DESIGN.md): candidates {g from the buffer} + M Brain
-    samples, weighted by softmax(Q_shaped / alpha); the `bc` actor (DAgger, A9/A10) clones D_E's subgoals;
+  - Brain: the flow keeps cloning D_E's subgoals; the `fql` actor's one-step policy, which acts, climbs
+    Q_shaped while distilled towards the flow (Park et al. 2025; `isfm` and `bc` are the alternatives);
   - Muscle: keeps fitting D_E's segments (it executes every segment, so it stays anchored to experts).
 Teacher update (fast, alpha^T_n, N_T per Learner update), on D_E: InfoNCE over the K structured
-negatives plus the Learner's own segment at the same state (the adversarial half of the game), and
+negatives (optionally plus the Learner's own segment at the same state, `learner_negatives`), and
 the FM head; spectral norm and R_T clipping live in the Teacher itself.
 """
 
@@ -56,7 +56,8 @@ class Players:
     def __init__(self, policy, preprocessor, cfg: GameConfig):
         self.policy, self.preprocessor, self.cfg = policy, preprocessor, cfg
         self.device = next(policy.parameters()).device
-        self.objective = LearnerObjective(actor=cfg.actor, actor_candidates=cfg.actor_candidates, alpha=cfg.alpha,
+        self.objective = LearnerObjective(actor=cfg.actor, distill_weight=cfg.distill_weight, q_warmup=cfg.warmup_steps,
+                                          actor_candidates=cfg.actor_candidates, alpha=cfg.alpha,
                                           alpha_relative=cfg.alpha_relative, fit_muscle=cfg.finetune_muscle,
                                           critic_weight=policy.config.critic_weight)
         self.signal = teacher_signal(cfg.teacher, policy)
@@ -93,7 +94,7 @@ class Players:
         p = self.policy
         batch = self.policy_obs(obs, "")
         s = p.encode(batch)
-        g = p.brain.sample(s)
+        g = p.choose_subgoal(s)
         tcp = batch[OBS_TCP_POSE]
         tau = p.muscle.sample(s, g, tcp)
         actions = self.executable(tau, tcp)
@@ -119,7 +120,7 @@ class Players:
     @torch.no_grad()
     def novelty(self, s: Tensor, num_samples: int) -> Tensor:
         """ThriftyDAgger's novelty, for a flow policy: the spread of the Brain's subgoals at s (mean std)."""
-        g = self.policy.brain.sample(s.repeat_interleave(num_samples, 0)).view(s.shape[0], num_samples, -1)
+        g = self.policy.choose_subgoal(s.repeat_interleave(num_samples, 0)).view(s.shape[0], num_samples, -1)
         return g.std(1).mean(-1)
 
     @torch.no_grad()
@@ -130,7 +131,8 @@ class Players:
     # ------------------------------------------------------------------ Learner
     def learner_update(self, rows: dict[str, Tensor]) -> dict[str, float]:
         """One Learner step of the shared objective (learner/objective.py) on replay rows."""
-        batch = SegmentBatch.from_replay({k: v.to(self.device) for k, v in rows.items()}, self.policy_obs)
+        batch = SegmentBatch.from_replay({k: v.to(self.device) for k, v in rows.items()}, self.policy_obs,
+                                         timeout_bootstraps=self.cfg.timeout_bootstraps)
         loss, info = learner_loss(self.policy, batch, self.objective, self.signal, step=self.updates)
         check_finite("Learner loss", loss.detach(), f" at Learner update {self.updates}")
         self.learner_opt.zero_grad(set_to_none=True)
@@ -153,7 +155,7 @@ class Players:
             tcp = batch.obs[OBS_TCP_POSE]
             with torch.no_grad():
                 s = p.encode(batch.obs)
-                tau_learner = p.muscle.sample(s, p.brain.sample(s), tcp)
+                tau_learner = p.muscle.sample(s, p.choose_subgoal(s), tcp)
                 extra = actions_to_segment(self.executable(tau_learner, tcp), tcp, p.config.position_scale)[:, None]
         loss, info = teacher_loss(p, batch, extra_negatives=extra)
         check_finite("Teacher loss", loss.detach(), f" at Learner update {self.updates}")

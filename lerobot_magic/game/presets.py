@@ -20,7 +20,7 @@ class Preset:
 
 # What every Teacher-guided preset shares; each ablation changes one thing of it.
 MAGIC_POLICY = dict(coupling="agreement", lambda_ebm=1.0, lambda_fm=1.0, teacher_negatives="structured")
-MAGIC_GAME = dict(teacher="learned", actor="critic", queries="none")
+MAGIC_GAME = dict(teacher="learned", actor="fql", queries="none")
 NO_TEACHER_POLICY = dict(coupling="none")
 
 PRESETS: dict[str, Preset] = {
@@ -50,7 +50,7 @@ def get_preset(name: str) -> Preset:
 def build_configs(game, policy_config):
     """(GameConfig, MagicConfig, description) of a run: the preset's values over the given configs
     (`--preset=custom` keeps them as given). The game's N_warm becomes the policy's warm-up, since the
-    game counts its own Learner updates. Only training knobs may change, never the architecture."""
+    game counts its own Learner updates; its actor decides which Brain acts, and how many candidates. Only training knobs may change, never the architecture."""
     if game.preset == "custom":
         game_values, policy_values, description = {}, {}, "custom (flags as given)"
     else:
@@ -61,6 +61,9 @@ def build_configs(game, policy_config):
         if unknown:
             raise ValueError(f"preset {game.preset!r} sets {unknown}, which are not {what} fields")
     game = replace(game, **game_values)
-    policy_config = replace(policy_config, **policy_values, warmup_steps=game.warmup_steps)
+    # The fql actor improves the one-step policy, so that is the Brain that acts (and is evaluated).
+    policy_config = replace(policy_config, **policy_values, warmup_steps=game.warmup_steps,
+                            brain_actor="one_step" if game.actor == "fql" else "flow",
+                            subgoal_candidates=game.subgoal_candidates)
     game.validate()
     return game, policy_config, description

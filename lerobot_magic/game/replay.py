@@ -131,7 +131,8 @@ def make_transitions(obs: dict[str, Tensor], actions: Tensor, subgoal: Tensor | 
 
 
 def demo_transitions(root: str | Path, repo_id: str, horizon: int, time_shift: int, gamma: float,
-                     position_scale: float, obs_keys: list[str]) -> dict[str, Tensor]:
+                     position_scale: float, obs_keys: list[str], num_demos: int | None = None,
+                     decision_steps: int | None = None) -> dict[str, Tensor]:
     """Every frame of a LeRobotDataset of demos as the start of a segment transition.
 
     R_env is the online game's: 1 on the step that reaches success, which ends the episode
@@ -139,12 +140,22 @@ def demo_transitions(root: str | Path, repo_id: str, horizon: int, time_shift: i
     success for a few frames, and LeRobot datasets may reward every successful frame; so a row's
     segment ends at the first successful frame in its window (reward gamma^k, terminated, k + 1
     steps). Windows are clamped to the episode as LeRobot pads delta timestamps; an episode that
-    ends inside a window without success is truncated (kept failures).
+    ends inside a window without success is truncated (kept failures). `num_demos` keeps the first N
+    episodes. Each row plans the demo's H-step window but runs only its first `decision_steps` (default
+    H) before the next decision, as the game runs the Learner's segments.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot_magic.runtime import video_backend
 
-    dataset = LeRobotDataset(repo_id, root=root, video_backend=video_backend())
+    episodes = None
+    if num_demos is not None:
+        from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+        total = LeRobotDatasetMetadata(repo_id, root=root).total_episodes
+        if not 1 <= num_demos <= total:
+            raise ValueError(f"num_demos={num_demos} but {str(root)!r} holds {total} episodes")
+        episodes = list(range(num_demos))
+    dataset = LeRobotDataset(repo_id, root=root, episodes=episodes, video_backend=video_backend())
     columns = dataset.hf_dataset.with_format("torch")[:]
     missing = [k for k in [*obs_keys, ACTION, "episode_index"] if k not in columns]
     if SUCCESS not in columns and REWARD not in columns:
@@ -163,8 +174,9 @@ def demo_transitions(root: str | Path, repo_id: str, horizon: int, time_shift: i
     actions = columns[ACTION].float()
     succeeded = (columns[SUCCESS] if SUCCESS in columns else columns[REWARD] > 0).reshape(n).bool()
     after_end = torch.arange(horizon)[None] >= (ends - t)[:, None]  # window steps past the episode
-    rewards = (succeeded[window(0)] & ~after_end).float()  # R_env sparse: 1 on each successful step
-    _, num_steps, reaches_success = segment_outcome(rewards, after_end, gamma)  # the objective's own rule
+    not_run = after_end | (torch.arange(horizon)[None] >= (decision_steps or horizon))  # or after the decision
+    rewards = (succeeded[window(0)] & ~not_run).float()  # R_env sparse: 1 on each successful step
+    _, num_steps, reaches_success = segment_outcome(rewards, not_run, gamma)  # the objective's own rule
     ends_inside = t + num_steps >= ends
     next_index = torch.minimum(t + num_steps, last)
     obs = {k: columns[k] if k.startswith(OBS_IMAGES_PREFIX) else columns[k].float() for k in obs_keys}

@@ -154,7 +154,8 @@ class SegmentEnv:
     def run_segment(self, actions: np.ndarray, takeover: np.ndarray | None = None,
                     max_steps: int | None = None) -> SegmentResult:
         """Execute (N, H, 7) targets; sub-envs in `takeover` are driven by the scripted expert instead.
-        `max_steps` cuts the segment short (the run's last one) without ending the episode."""
+        `max_steps` cuts the segment short (a decision every n_action_steps, or the run's last one)
+        without ending the episode."""
         takeover = np.zeros(self.num_envs, dtype=bool) if takeover is None else takeover.astype(bool)
         if takeover.any():
             if self.expert is None:

@@ -14,7 +14,7 @@ import torch
 from torch import Tensor, nn
 
 from lerobot_magic.nn import mlp
-from lerobot_magic.segments import SUBGOAL_DIM
+from lerobot_magic.segments import SUBGOAL_DIM, canonical_subgoal
 
 
 class TwinQ(nn.Module):
@@ -24,8 +24,9 @@ class TwinQ(nn.Module):
         self.q2 = mlp(state_dim + SUBGOAL_DIM, hidden_dim, 1, num_layers, layer_norm=True)
 
     def forward(self, s: Tensor, g: Tensor) -> Tensor:
-        """(2, B): both heads."""
-        x = torch.cat([s, g], dim=-1)
+        """(2, B): both heads, scoring g as the robot executes it (a raw Brain sample and an exact demo
+        subgoal that mean the same motion get the same value; segments.canonical_subgoal)."""
+        x = torch.cat([s, canonical_subgoal(g)], dim=-1)
         return torch.stack([self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)])
 
 

@@ -5,8 +5,9 @@ turn their data into a `SegmentBatch` and call `learner_loss`; the Teacher's Inf
 `teacher_loss` on a batch of expert rows. What differs between the two is data, not code:
 
                        offline (a LeRobot batch of demos)       online (replay rows: D_E + online buffer)
-  next subgoal g'      the demo's own next segment (SARSA)      a Brain sample at s' (on-policy)
-  actor                "bc": flow matching on expert rows       "critic": ISFM weighted by Q_shaped, or "bc"
+  next subgoal g'      the demo's own next segment (SARSA)      the acting policy's at s' (on-policy)
+  actor                "bc": flow matching on expert rows       "fql": bc + the one-step policy climbing
+                       (+ the one-step policy's distillation)   Q_shaped near the flow; "isfm"; or "bc"
   Teacher signal       learned                                  learned / oracle / none (presets)
   Teacher update       summed into the loss, its own lr group   N_T steps on D_E with its own optimiser
 
@@ -28,16 +29,19 @@ from lerobot_magic.coupling import CouplingInputs, coupling_beta
 from lerobot_magic.envs.maniskill import ACTION, OBS_TCP_POSE
 from lerobot_magic.learner.brain import importance_weights
 from lerobot_magic.learner.critics import td_loss
-from lerobot_magic.segments import actions_to_segment, subgoal_of
+from lerobot_magic.nn import frozen
+from lerobot_magic.segments import actions_to_segment, subgoal_of, tangent_covector
 from lerobot_magic.teacher.signal import TeacherSignal
 
-ACTORS = ("bc", "critic")
+ACTORS = ("bc", "fql", "isfm")
 REWARD = "next.reward"
 
 
 @dataclass
 class SegmentBatch:
-    """B segment transitions: a decision at `obs`, the segment that ran, and what followed it."""
+    """B segment transitions: a decision at `obs`, the H-step segment it planned (tau, g), and what
+    followed the `num_steps` of it that ran before the next decision (MagicConfig.n_action_steps, fewer
+    when the episode ended): Q(s, g) is the value of running g's plan that long, then deciding again."""
 
     obs: dict[str, Tensor]  # normalised policy inputs at the decision
     next_obs: dict[str, Tensor]  # normalised policy inputs after the executed steps
@@ -57,40 +61,45 @@ class SegmentBatch:
     # ------------------------------------------------------------------ adapters
     @classmethod
     def from_lerobot(cls, batch: dict[str, Tensor], obs_keys: list[str], horizon: int, time_shift: int,
-                     gamma: float, position_scale: float) -> "SegmentBatch":
-        """A LeRobot training batch (observations at delta indices [0, H], actions at [0, 2H), rewards at
-        [0, H), with `_is_pad` masks) of expert demos."""
+                     gamma: float, position_scale: float, decision_steps: int | None = None) -> "SegmentBatch":
+        """A LeRobot training batch of expert demos: observations at delta indices [0, n], actions at
+        [0, 2H), rewards at [0, n), with `_is_pad` masks, where n = `decision_steps` (default H) is how
+        many steps of each segment run before the next decision (MagicConfig.n_action_steps)."""
         H = horizon
+        n = H if decision_steps is None else decision_steps
         missing = [k for k in [*obs_keys, ACTION, REWARD] if k not in batch]
         if missing:
             raise KeyError(f"MAGIC batch lacks {missing}; it has {sorted(batch)}")
         actions = batch[ACTION]
-        if actions.ndim != 3 or actions.shape[1] < 2 * H:
-            raise ValueError(f"{ACTION!r} must be (B, {2 * H}, 7): this segment, the next one and the "
-                             f"time-shifted negative; got {tuple(actions.shape)}")
+        if actions.ndim != 3 or actions.shape[1] < n + H:
+            raise ValueError(f"{ACTION!r} must be (B, >= {n + H}, 7): this segment, the next decision's and "
+                             f"the time-shifted negative; got {tuple(actions.shape)}")
         obs = {k: batch[k][:, 0] for k in obs_keys}
         next_obs = {k: batch[k][:, 1] for k in obs_keys}
         B = actions.shape[0]
         tcp, tcp_next = obs[OBS_TCP_POSE], next_obs[OBS_TCP_POSE]
         tau = actions_to_segment(actions[:, :H], tcp, position_scale)
-        rewards = batch[REWARD].reshape(B, -1)[:, :H]
+        rewards = batch[REWARD].reshape(B, -1)[:, :n]
         reward_pad = batch.get(f"{REWARD}_is_pad")
-        reward_pad = torch.zeros_like(rewards, dtype=torch.bool) if reward_pad is None else reward_pad[:, :H]
+        reward_pad = torch.zeros_like(rewards, dtype=torch.bool) if reward_pad is None else reward_pad[:, :n]
         reward, num_steps, terminated = segment_outcome(rewards, reward_pad, gamma)
         return cls(obs=obs, next_obs=next_obs, tau=tau, subgoal=subgoal_of(tau), reward=reward,
                    num_steps=num_steps, terminated=terminated, expert=torch.ones(B, dtype=torch.bool, device=tau.device),
                    tau_shifted=actions_to_segment(actions[:, time_shift : time_shift + H], tcp, position_scale),
                    tau_expert=tau,
-                   next_subgoal=subgoal_of(actions_to_segment(actions[:, H : 2 * H], tcp_next, position_scale)))
+                   next_subgoal=subgoal_of(actions_to_segment(actions[:, n : n + H], tcp_next, position_scale)))
 
     @classmethod
-    def from_replay(cls, rows: dict[str, Tensor], normalise: Callable[[dict[str, Tensor], str], dict[str, Tensor]]
-                    ) -> "SegmentBatch":
+    def from_replay(cls, rows: dict[str, Tensor], normalise: Callable[[dict[str, Tensor], str], dict[str, Tensor]],
+                    timeout_bootstraps: bool = True) -> "SegmentBatch":
         """Replay rows (game/replay.py's layout); `normalise(rows, prefix)` gives the policy inputs of the
-        raw observations under `prefix` ("obs/" or "next_obs/")."""
+        raw observations under `prefix` ("obs/" or "next_obs/"). `timeout_bootstraps=False` ends the
+        value at a time-out too (rows store `terminated` and `truncated` apart): Q then estimates success
+        within the task's step budget, which is what evaluation counts (DESIGN.md)."""
+        terminated = rows["terminated"] if timeout_bootstraps else rows["terminated"] | rows["truncated"]
         return cls(obs=normalise(rows, "obs/"), next_obs=normalise(rows, "next_obs/"), tau=rows["tau"],
                    subgoal=rows["subgoal"], reward=rows["reward"], num_steps=rows["num_steps"],
-                   terminated=rows["terminated"], expert=rows["expert"], tau_shifted=rows.get("tau_shifted"),
+                   terminated=terminated, expert=rows["expert"], tau_shifted=rows.get("tau_shifted"),
                    tau_expert=rows.get("tau_expert"))
 
 
@@ -123,9 +132,11 @@ def bootstrap_discount(num_steps: Tensor, terminated: Tensor, gamma: float) -> T
 class LearnerObjective:
     """How the Learner learns from a SegmentBatch (built from MagicConfig offline, GameConfig online)."""
 
-    actor: str = "bc"  # "bc": flow matching on expert rows' subgoals; "critic": ISFM weighted by Q_shaped
-    actor_candidates: int = 4  # critic actor: Brain samples per state weighed against the row's subgoal
-    alpha: float = 1.0  # critic actor: entropy temperature (> 0, Proposition 1) ...
+    actor: str = "bc"  # "bc": flow matching on expert rows' subgoals; "fql": + Q_shaped's gradient; "isfm"
+    distill_weight: float = 10.0  # fql: weight of the one-step policy's distillation to the flow (FQL's alpha)
+    q_warmup: int = 0  # fql: Learner updates before the -Q term starts (the critic learns the online data first)
+    actor_candidates: int = 4  # isfm: Brain samples per state weighed against the row's subgoal
+    alpha: float = 1.0  # isfm: entropy temperature (> 0, Proposition 1) ...
     alpha_relative: bool = True  # ... in units of the batch's mean spread (std) of Q among a state's candidates
     fit_muscle: bool = True  # keep fitting the Muscle to the expert rows' segments
     critic_weight: float = 1.0  # weight of the TD losses
@@ -135,6 +146,8 @@ class LearnerObjective:
             raise ValueError(f"actor must be one of {ACTORS}; got {self.actor!r}")
         if self.alpha <= 0:
             raise ValueError(f"alpha (entropy temperature) must be > 0 (Proposition 1); got {self.alpha}")
+        if self.distill_weight < 0:
+            raise ValueError(f"distill_weight must be >= 0; got {self.distill_weight}")
 
 
 # ---------------------------------------------------------------------------- the terms
@@ -149,8 +162,10 @@ def coupling_weights(policy, s: Tensor, batch: SegmentBatch, teacher_obs: Tensor
     if c.coupling in ("agreement", "advantage") and step >= c.warmup_steps:
         direction = lambda tau: signal.direction(teacher_obs, tau, batch.tau_expert)  # noqa: E731
         v_t, _ = policy.muscle.pullback(s, g, batch.obs[OBS_TCP_POSE], direction, num_steps=c.coupling_flow_steps)
-        inputs.teacher_direction = v_t
-        inputs.grad_q_task = policy.critic.task_value_gradient(s, g)
+        grad_q = policy.critic.task_value_gradient(s, g)
+        if c.coupling == "agreement":  # the cosine of real motions: both covectors in the 7-D tangent chart
+            v_t, grad_q = tangent_covector(g, v_t), tangent_covector(g, grad_q)
+        inputs.teacher_direction, inputs.grad_q_task = v_t, grad_q
         inputs.q_task = lambda g_: policy.critic.q_task(s, g_).min(0).values
     beta = coupling_beta(
         c.coupling, inputs, step=step, warmup_steps=c.warmup_steps, beta_0=c.beta_0,
@@ -169,7 +184,7 @@ def critic_loss(policy, batch: SegmentBatch, s: Tensor, s_next: Tensor, signal: 
     teacher_obs = p.teacher_obs_of(batch.obs)
     with torch.no_grad():
         r_teacher = signal.reward(teacher_obs, batch.tau, batch.tau_expert)
-        g_next = batch.next_subgoal if batch.next_subgoal is not None else p.brain.sample(s_next)
+        g_next = batch.next_subgoal if batch.next_subgoal is not None else p.choose_subgoal(s_next)
         discount = bootstrap_discount(batch.num_steps, batch.terminated, c.gamma)
     beta, coupling_info = coupling_weights(p, s, batch, teacher_obs, r_teacher, signal, step)
     with torch.no_grad():
@@ -187,19 +202,33 @@ def critic_loss(policy, batch: SegmentBatch, s: Tensor, s_next: Tensor, signal: 
     return weight * (q_task_loss + q_shaped_loss), info
 
 
-def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjective) -> tuple[Tensor, dict]:
-    """The Brain's loss. "bc": flow matching on the expert rows' subgoals (offline, every row).
-    "critic": importance-sampling flow matching over the row's subgoal and M Brain samples, weighted
-    by softmax(Q_shaped / alpha) (DESIGN.md)."""
+def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjective, step: int = 0
+               ) -> tuple[Tensor, dict]:
+    """The Brain's loss: flow matching on the expert rows' subgoals (behaviour cloning, every actor) and
+    the one-step policy's distillation to the flow, plus by actor
+      "fql":  -Q_shaped(s, mu(s, z)) / mean|Q_shaped| (the critic frozen; Park et al. 2025's actor);
+      "isfm": importance-sampling flow matching over the row's subgoal and M flow samples, weighted by
+              softmax(Q_shaped / alpha) (the paper's reading before the game measured it; DESIGN.md).
+    The critics' terms see s through a stop-gradient: the Eye learns from the generative losses."""
     p = policy
-    if objective.actor == "bc":
-        expert = batch.expert
-        if not expert.any():
-            return s.sum() * 0, {"brain/loss": 0.0}
-        loss, _ = p.brain.loss(s[expert], batch.subgoal[expert])
-        return loss, {"brain/loss": loss.item()}
-    B, M = len(batch), objective.actor_candidates
+    expert = batch.expert
+    if expert.any():
+        bc, _ = p.brain.loss(s[expert], batch.subgoal[expert])
+    else:
+        bc = s.sum() * 0
     s_c = s.detach()
+    distill, g_mu, _ = p.brain.distillation_loss(s_c)
+    info = {"brain/loss": bc.item(), "brain/distill_loss": distill.item()}
+    if objective.actor == "bc" or (objective.actor == "fql" and step < objective.q_warmup):
+        return bc + distill, info
+    if objective.actor == "fql":
+        with frozen(p.critic.q_shaped):
+            q = p.critic.q_shaped(s_c, g_mu).mean(0)
+        # Dividing by mean |Q| (detached) makes the distillation weight mean the same at any reward scale.
+        q_loss = -q.mean() / q.abs().mean().detach().clamp_min(1e-6)
+        info.update({"brain/q_loss": q_loss.item(), "brain/q_mean": q.mean().item()})
+        return bc + objective.distill_weight * distill + q_loss, info
+    B, M = len(batch), objective.actor_candidates
     with torch.no_grad():
         samples = p.brain.sample(s_c.repeat_interleave(M, 0)).view(B, M, -1)
         candidates = torch.cat([batch.subgoal[:, None], samples], 1)  # (B, M + 1, 10)
@@ -214,7 +243,8 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
     # self-imitation), 1 / (M + 1) = one candidate takes all (greedy).
     ess = (weights.sum(1).pow(2) / weights.pow(2).sum(1)).mean().item() / (M + 1)
     q_spread = (q_cand.max(1).values - q_cand.min(1).values).mean().item()
-    return loss, {"brain/loss": loss.item(), "brain/weights_ess": ess, "brain/q_spread": q_spread}
+    info.update({"brain/isfm_loss": loss.item(), "brain/weights_ess": ess, "brain/q_spread": q_spread})
+    return loss + distill, info
 
 
 def muscle_loss(policy, batch: SegmentBatch, s: Tensor) -> tuple[Tensor, dict]:
@@ -234,7 +264,7 @@ def learner_loss(policy, batch: SegmentBatch, objective: LearnerObjective, signa
     with torch.no_grad():  # s' only feeds the critics' targets: no backward through the Eye for it
         s_next = policy.encode(batch.next_obs)
     terms = [critic_loss(policy, batch, s, s_next, signal, step, objective.critic_weight),
-             actor_loss(policy, batch, s, objective)]
+             actor_loss(policy, batch, s, objective, step)]
     if objective.fit_muscle:
         terms.append(muscle_loss(policy, batch, s))
     loss = sum(term for term, _ in terms)

@@ -45,6 +45,10 @@ class MagicConfig(PreTrainedConfig):
     hidden_dim: int = 256  # width of every MLP
     num_layers: int = 3  # hidden layers of the velocity MLPs
     brain_flow_steps: int = 10  # Euler steps when sampling a subgoal
+    # Which Brain picks subgoals when acting: "flow" (the ODE, behaviour cloning) or "one_step" (FQL's
+    # mu(s, z), distilled from the flow offline and improved by Q_shaped in the game; learner/brain.py).
+    brain_actor: str = "flow"
+    subgoal_candidates: int = 1  # > 1: act with the best of this many Brain samples by Q_shaped
     brain_prediction: str = "data"  # what the Brain's MLP outputs: "data" (x_1, see DESIGN.md) or "velocity"
     muscle_flow_steps: int = 10  # Euler steps when sampling a segment (also the VJP's unroll length)
     muscle_noise_std: float = 0.1  # source noise of the Muscle's residual flow (segment units)
@@ -97,6 +101,10 @@ class MagicConfig(PreTrainedConfig):
             raise ValueError(f"n_action_steps must be in [1, horizon={self.horizon}]; got {self.n_action_steps}")
         if not 0 < self.time_shift < self.horizon:
             raise ValueError(f"time_shift must be in (0, horizon={self.horizon}); got {self.time_shift}")
+        if self.brain_actor not in ("flow", "one_step"):
+            raise ValueError(f"brain_actor must be 'flow' or 'one_step'; got {self.brain_actor!r}")
+        if self.subgoal_candidates < 1:
+            raise ValueError(f"subgoal_candidates must be >= 1; got {self.subgoal_candidates}")
         if self.eye_backbone not in ("state", "cnn", "vc1"):
             raise ValueError(f"eye_backbone must be 'state', 'cnn' or 'vc1'; got {self.eye_backbone!r}")
         if self.coupling not in COUPLINGS:
@@ -115,7 +123,8 @@ class MagicConfig(PreTrainedConfig):
     # --- what lerobot-train loads per sample ---
     @property
     def observation_delta_indices(self) -> list[int]:
-        return [0, self.horizon]  # s_t and s_{t+H}: one segment-level transition for the critics
+        # s_t and the state of the next decision: one decision-level transition for the critics
+        return [0, self.n_action_steps]
 
     @property
     def action_delta_indices(self) -> list[int]:
@@ -124,7 +133,7 @@ class MagicConfig(PreTrainedConfig):
 
     @property
     def reward_delta_indices(self) -> list[int]:
-        return list(range(self.horizon))  # the H rewards collected while tau executes
+        return list(range(self.n_action_steps))  # the rewards collected until the next decision
 
     def get_optimizer_preset(self) -> AdamWConfig:
         return AdamWConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay,

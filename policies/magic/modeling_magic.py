@@ -26,7 +26,7 @@ from lerobot_magic.learner.eye import Eye
 from lerobot_magic.learner.muscle import Muscle
 from lerobot_magic.learner.objective import LearnerObjective, SegmentBatch, learner_loss, teacher_loss
 from lerobot_magic.observation import feature_dim, observation_features
-from lerobot_magic.segments import segment_to_actions
+from lerobot_magic.segments import canonical_subgoal, segment_to_actions
 from lerobot_magic.teacher.reward_field import Teacher, TeacherWeights
 from lerobot_magic.teacher.signal import LearnedTeacher
 
@@ -98,9 +98,22 @@ class MagicPolicy(PreTrainedPolicy):
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """(B, H, 7) pd_ee_pose targets for the next segment."""
         s = self.encode(batch)
-        g = self.brain.sample(s)
+        g = self.choose_subgoal(s)
         tau = self.muscle.sample(s, g, batch[OBS_TCP_POSE])
         return self.executed_actions(tau, batch[OBS_TCP_POSE])
+
+    def choose_subgoal(self, s: Tensor) -> Tensor:
+        """g_t at s_t from the acting Brain (`brain_actor`: the flow's ODE, or the one-step policy the
+        game improves), canonical as the robot executes it (segments.canonical_subgoal); with
+        `subgoal_candidates` n > 1, the best of n samples by Q_shaped."""
+        n = self.config.subgoal_candidates
+        s_rep = s.repeat_interleave(n, 0) if n > 1 else s
+        g = canonical_subgoal(self.brain.act(s_rep) if self.config.brain_actor == "one_step" else self.brain.sample(s_rep))
+        if n == 1:
+            return g
+        # Best of n by Q_shaped (the Learner's objective): stays on the Brain's support, uses the critic.
+        q = self.critic.q_shaped(s_rep, g).mean(0).view(-1, n)
+        return g.view(-1, n, g.shape[-1])[torch.arange(s.shape[0], device=s.device), q.argmax(1)]
 
     def executed_actions(self, tau: Tensor, tcp_pose: Tensor) -> Tensor:
         """Segment -> the pd_ee_pose targets the robot runs (gripper binarised when configured)."""
@@ -155,7 +168,8 @@ class MagicPolicy(PreTrainedPolicy):
             # loss for --sample_weighting would not mean what LeRobot assumes; say so instead of faking it.
             raise ValueError(f"MAGIC's forward supports reduction='mean' only (no --sample_weighting); got {reduction!r}")
         c = self.config
-        segments = SegmentBatch.from_lerobot(batch, self.obs_keys, c.horizon, c.time_shift, c.gamma, c.position_scale)
+        segments = SegmentBatch.from_lerobot(batch, self.obs_keys, c.horizon, c.time_shift, c.gamma, c.position_scale,
+                                             c.n_action_steps)
         loss, info = learner_loss(self, segments, self.offline_objective, LearnedTeacher(self.teacher),
                                   step=int(self.num_updates.item()))
         t_loss, t_info = teacher_loss(self, segments, rows=c.teacher_batch_size)
