@@ -2,13 +2,20 @@
 
     .venv/bin/python benchmarks/game_presets.py --checkpoint=outputs/demo/train/checkpoints/last/pretrained_model \
         --env_steps=10000 --eval_episodes=20
+    # 3 seeds, each from its own offline checkpoint trained on the first 10 demos:
+    .venv/bin/python benchmarks/game_presets.py --checkpoint='outputs/fql/offline_n10_s{seed}/checkpoints/last/pretrained_model' \
+        --dataset_root=outputs/datasets/pickcube_200 --num_demos=10 --presets='[A0,A1]' --seeds='[0,1,2]' \
+        --env_steps=20000 --eval_freq=5000 --eval_episodes=30 --eval_seed=3000000 --results_name=pickcube_n10_game
 
-For each preset (and each `--seeds` seed) `magic-finetune`'s `run_game` starts from `--checkpoint`,
-plays `--env_steps` env steps of PickCube-v1 (sparse reward), and evaluates before, every
-`--eval_freq` steps and after, on the same unseen seeds for every preset. Writes per run
+For each preset (and each `--seeds` seed) `magic-finetune`'s `run_game` starts from `--checkpoint`
+(`{seed}` in it is replaced by the seed), plays `--env_steps` env steps (sparse reward; training
+episodes from env seed 100 000 + 10 000 * seed), and evaluates before, every `--eval_freq` steps and
+after, on the same unseen seeds (`--eval_seed`...) for every preset. Writes per run
 `<output_root>/<preset>_s<seed>/` (metrics, curves, summary) and, in `--output_dir`,
-`game_presets.json` and `game_presets.png` (success after the game per preset; eval curves).
-A run whose summary exists is reused, so an interrupted benchmark continues.
+`<results_name>.json` and `.png` (success after the game per preset; the evaluation curves, mean and
+std over seeds), with H1's two figures when A0 and A1 both ran. A run whose summary exists is reused,
+so an interrupted benchmark continues, and presets can run in separate processes (one per core) and
+be gathered by a last call with all of them.
 """
 
 from __future__ import annotations
@@ -29,15 +36,19 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 
 @dataclass
 class GamePresetsConfig:
-    checkpoint: Path | None = None  # offline pretrained_model folder (e.g. make demo's)
+    checkpoint: str | None = None  # offline pretrained_model folder (e.g. make demo's); `{seed}` is replaced
     presets: list[str] = field(default_factory=lambda: list(PRESETS))
     seeds: list[int] = field(default_factory=lambda: [0])
     task: str = "PickCube-v1"
+    dataset_root: Path | None = None  # D_E (default: the game's, the shipped demos)
+    num_demos: int | None = None  # D_E = the first N episodes (as the checkpoint was trained)
     env_steps: int = 10_000
     eval_episodes: int = 20
     eval_freq: int = 2500
+    eval_seed: int = 1_000_000
     output_root: Path = Path("outputs/bench_game")
     output_dir: Path = REPO_ROOT / "docs" / "results"
+    results_name: str = "game_presets"
 
 
 def main() -> None:
@@ -45,7 +56,7 @@ def main() -> None:
     args = parse_config(GamePresetsConfig, "benchmarks/game_presets.py")
     if args.checkpoint is None:
         raise SystemExit("benchmarks/game_presets.py: --checkpoint=<offline pretrained_model folder> is required")
-    save_config(args, Path(args.output_root) / "game_presets_config.json")
+    save_config(args, Path(args.output_root) / f"{args.results_name}_config.json")
 
     from lerobot_magic.game.config import GameConfig, GameEnvConfig, PolicySource
     from lerobot_magic.game.loop import run_game
@@ -62,11 +73,14 @@ def main() -> None:
                 if out.exists() and not resume:
                     shutil.rmtree(out)  # interrupted before its first checkpoint: start it again
                 start = time.time()
+                data = {} if args.dataset_root is None else {"dataset_root": args.dataset_root,
+                                                             "dataset_repo_id": f"local/{args.dataset_root.name}"}
                 summary = run_game(GameConfig(
-                    policy=PolicySource(path=str(args.checkpoint)), env=GameEnvConfig(task=args.task),
-                    output_dir=out, resume=resume, preset=preset, seed=seed, env_steps=args.env_steps,
-                    eval_episodes=args.eval_episodes, eval_freq=args.eval_freq, save_freq=args.env_steps,
-                    log_freq=25, rerun="off", progress=False))
+                    policy=PolicySource(path=args.checkpoint.replace("{seed}", str(seed))),
+                    env=GameEnvConfig(task=args.task), **data, num_demos=args.num_demos,
+                    output_dir=out, resume=resume, preset=preset, seed=seed, env_seed=100_000 + 10_000 * seed,
+                    env_steps=args.env_steps, eval_episodes=args.eval_episodes, eval_freq=args.eval_freq,
+                    eval_seed=args.eval_seed, save_freq=args.env_steps, log_freq=25, rerun="off", progress=False))
                 print(f"{preset} seed {seed}: {summary['success_before']} -> {summary['success_after']} "
                       f"({time.time() - start:.0f} s)", flush=True)
             runs[f"{preset}_s{seed}"] = summary
@@ -79,9 +93,11 @@ def main() -> None:
             "description": PRESETS[preset].description,
             "success_once_after": float(after[:, 0].mean()), "success_once_after_std": float(after[:, 0].std()),
             "success_at_end_after": float(after[:, 1].mean()), "success_at_end_after_std": float(after[:, 1].std()),
-            "success_once_before": per_seed[0]["success_before"]["success_once"],
-            "success_at_end_before": per_seed[0]["success_before"]["success_at_end"],
+            "success_once_before": float(np.mean([r["success_before"]["success_once"] for r in per_seed])),
+            "success_once_before_std": float(np.std([r["success_before"]["success_once"] for r in per_seed])),
+            "success_at_end_before": float(np.mean([r["success_before"]["success_at_end"] for r in per_seed])),
             "beta_mean": per_seed[0]["beta"]["mean"], "queries_used": per_seed[0]["queries"]["used"],
+            "curve": curve(per_seed),
             "wall_s": float(np.mean([r["wall_s"] for r in per_seed])),
             "evals": [r["evals"] for r in per_seed],
         }
@@ -95,6 +111,28 @@ def main() -> None:
         beta = "-" if row["beta_mean"] is None else f"{row['beta_mean']:.2f}"
         print(f"{preset:6} {row['success_once_before']:12.0%} {row['success_once_after']:11.0%} "
               f"{row['success_at_end_after']:10.0%} {beta:>6} {row['queries_used']:8d}")
+
+
+def curve(per_seed: list[dict]) -> dict:
+    """success_once at each evaluation point: mean and std over seeds (points every seed reached)."""
+    steps = sorted(set.intersection(*[{round(e["env_step"], -2) for e in r["evals"]} for r in per_seed]))
+    by_seed = [{round(e["env_step"], -2): e["success_once"] for e in r["evals"]} for r in per_seed]
+    values = np.array([[seed[s] for s in steps] for seed in by_seed])
+    return {"env_step": steps, "success_once_mean": values.mean(0).tolist(), "success_once_std": values.std(0).tolist(),
+            "success_once_per_seed": values.tolist()}
+
+
+def h1(a0: dict, a1: dict) -> dict:
+    """H1 at this scale: A0's curve at or above A1's at every point; env steps A0 needs to reach A1's final
+    success (mean over seeds), against A1's whole run."""
+    points = [s for s in a0["env_step"] if s in a1["env_step"]]
+    m0 = dict(zip(a0["env_step"], a0["success_once_mean"]))
+    m1 = dict(zip(a1["env_step"], a1["success_once_mean"]))
+    final = m1[points[-1]]
+    reach = next((s for s in points if m0[s] >= final), None)
+    return {"a0_at_or_above_a1_everywhere": all(m0[s] >= m1[s] for s in points),
+            "a1_final_success_once": final, "a0_env_steps_to_reach_it": reach, "a1_env_steps": points[-1],
+            "a0_within_half": reach is not None and reach <= points[-1] / 2}
 
 
 def plot(table: dict, args, path: Path) -> None:
@@ -117,12 +155,14 @@ def plot(table: dict, args, path: Path) -> None:
     bars.set_title(f"after {args.env_steps} env steps, {args.eval_episodes} unseen seeds, seeds {args.seeds}")
     bars.legend(fontsize=8)
     for name in names:
-        evals = table[name]["evals"][0]
-        curves.plot([e["env_step"] for e in evals], [e["success_once"] for e in evals], "o-", label=name)
+        c = table[name]["curve"]
+        mean, std = np.array(c["success_once_mean"]), np.array(c["success_once_std"])
+        curves.plot(c["env_step"], mean, "o-", label=name)
+        curves.fill_between(c["env_step"], mean - std, mean + std, alpha=0.2)
     curves.set_xlabel("env step")
     curves.set_ylabel("success_once")
     curves.set_ylim(0, 1)
-    curves.set_title("evaluation during the game (first seed)")
+    curves.set_title(f"evaluation during the game (mean +- std over seeds {args.seeds})")
     curves.legend(fontsize=8, ncol=2)
     fig.suptitle(f"MAGIC ablations on {args.task} (sparse reward, CPU)")
     fig.tight_layout()

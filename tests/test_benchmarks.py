@@ -33,3 +33,19 @@ def test_peers_train_magic_and_act_for_the_same_budget_and_share_the_evaluator(t
     again = peers.run(cfg)
     assert again["methods"]["magic"]["steps"] == report["methods"]["magic"]["steps"]
     assert not (tmp_path / "runs" / "magic_s0").exists()
+
+
+def test_game_curves_average_over_seeds_and_h1_reads_them():
+    import game_presets
+
+    def run(*points):
+        return {"evals": [{"env_step": s, "success_once": v} for s, v in points]}
+
+    a0 = game_presets.curve([run((0, 0.1), (5003, 0.5), (10000, 0.9)), run((0, 0.3), (4998, 0.7), (10000, 0.7))])
+    a1 = game_presets.curve([run((0, 0.1), (5001, 0.3), (10000, 0.5)), run((0, 0.3), (5000, 0.3), (10000, 0.7))])
+    assert a0["env_step"] == [0, 5000, 10000]  # points a few steps apart (the last segment) are one point
+    assert a0["success_once_mean"] == pytest.approx([0.2, 0.6, 0.8]) and a0["success_once_std"][0] == pytest.approx(0.1)
+    h1 = game_presets.h1(a0, a1)
+    assert h1["a0_at_or_above_a1_everywhere"] and h1["a1_final_success_once"] == pytest.approx(0.6)
+    assert h1["a0_env_steps_to_reach_it"] == 5000 and h1["a0_within_half"]
+    assert not game_presets.h1(a1, a0)["a0_at_or_above_a1_everywhere"]

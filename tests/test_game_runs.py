@@ -38,7 +38,10 @@ def test_every_preset_plays_and_logs(tmp_path, preset):
     assert summary["episodes"] >= 2  # 48-step episodes: the game resets in between
     betas = [r["coupling/beta_mean"] for r in rows]
     assert all(0.0 <= b <= 1.0 for b in betas)
-    assert set(json.loads((tmp_path / "summary.json").read_text())) >= {"success_before", "success_after", "beta"}
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert set(saved) >= {"success_before", "success_after", "beta", "env_steps_per_s"}
+    # the game's own rate excludes its evaluations (rounded to 0.1 s, hence the tolerance)
+    assert 0 < saved["play_s"] < saved["wall_s"] and saved["env_steps_per_s"] == pytest.approx(240 / saved["play_s"], rel=0.02)
     assert (tmp_path / "game_curves.png").stat().st_size > 10_000
     policy = load_policy(last_checkpoint(tmp_path))  # the final checkpoint is a LeRobot policy
     last = rows[-1]

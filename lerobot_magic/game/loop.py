@@ -109,7 +109,7 @@ class Game:
                               risk_threshold=cfg.thrifty_risk_threshold)
         self.sampler = torch.Generator().manual_seed(cfg.seed)
         self.state = {"env_step": 0, "segments": 0, "episodes": 0, "episode_successes": 0, "evals": [],
-                      "env_seeds": None, "elapsed_s": 0.0}
+                      "env_seeds": None, "elapsed_s": 0.0, "eval_s": 0.0}
         self.metrics = MetricsLog(out, cfg.wandb, run_config=_jsonable(asdict(cfg)))
         if resume_from is not None:
             self._restore(resume_from)
@@ -162,6 +162,7 @@ class Game:
         from lerobot_magic.evaluation import evaluate_policy
 
         cfg = self.cfg
+        started = time.time()
         # The same noise for every evaluation (common random numbers): before/after differences are the
         # policy's, not the sampler's, and the training RNG stream is left untouched.
         with torch.random.fork_rng():
@@ -170,6 +171,7 @@ class Game:
                                      n_episodes=cfg.eval_episodes, seed=cfg.eval_seed, obs_mode=cfg.env.obs_type,
                                      max_episode_steps=cfg.env.max_episode_steps, progress=cfg.progress)
         self.policy.train()
+        self.state["eval_s"] = self.state.get("eval_s", 0.0) + time.time() - started  # not the game's own time
         entry = {"env_step": self.state["env_step"], "success_once": result.success_once,
                  "success_at_end": result.success_at_end, "n_episodes": result.n_episodes}
         self.state["evals"].append(entry)
@@ -244,6 +246,7 @@ class Game:
     # ------------------------------------------------------------------ the loop
     def run(self) -> dict:
         cfg = self.cfg
+        start = time.time() - self.state["elapsed_s"]
         if not self.state["evals"]:
             before = self.evaluate()
             print(f"before the game: success_once {before['success_once']:.0%}, "
@@ -253,7 +256,6 @@ class Game:
         next_save = (self.state["env_step"] // cfg.save_freq + 1) * cfg.save_freq
         bar = tqdm(total=cfg.env_steps, initial=self.state["env_step"], desc=f"game {cfg.preset} {cfg.env.task}",
                    disable=not cfg.progress)
-        start = time.time() - self.state["elapsed_s"]
         last_row: dict = {}
         try:
             while self.state["env_step"] < cfg.env_steps:
@@ -318,6 +320,7 @@ class Game:
     def summary(self, final: Path, after: dict, last_row: dict) -> dict:
         rows = self.metrics.rows()
         betas = [r["coupling/beta_mean"] for r in rows if "coupling/beta_mean" in r]
+        play_s = self.state["elapsed_s"] - self.state.get("eval_s", 0.0)
         evals = self.state["evals"]
         return {
             "preset": self.cfg.preset, "description": self.preset_description, "task": self.cfg.env.task,
@@ -330,6 +333,9 @@ class Game:
                      "last": betas[-1] if betas else None},
             "queries": asdict(self.counter),
             "checkpoint": str(final), "wall_s": round(self.state["elapsed_s"], 1),
+            # The game's own rate: env steps and Learner updates per second of playing, evaluations excluded.
+            "play_s": round(play_s, 1), "env_steps_per_s": round(self.state["env_step"] / max(play_s, 1e-9), 1),
+            "learner_updates_per_s": round(self.players.updates / max(play_s, 1e-9), 2),
             "rerun": str(self.rerun.path) if self.rerun.path else None, "last_metrics": last_row,
         }
 
