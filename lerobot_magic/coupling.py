@@ -1,7 +1,9 @@
 """Coupling beta_t in [0, 1]: how much the Learner trusts the Teacher at this state.
 
 Every coupling is a pure function of per-sample tensors, so it can be tested on hand-built vectors:
-  agreement (MAGIC, Eq. 2)  beta = max(0, cos(grad_g Q_task, v_T)),  v_T = J^T v~_T
+  agreement (MAGIC, Eq. 2)  beta = max(0, cos(grad_g Q_task, v_T) - m) / (1 - m),  v_T = J^T v~_T,
+                           m = `margin` (0: Eq. 2 as printed; the default 1/sqrt(7) is the spread of a
+                           random cosine in the 7-D tangent: unrelated directions give beta 0.052 on average, not 0.156)
   threshold (A5)           beta = 1[R_T > threshold]
   advantage (A6)           beta = sigmoid((Q_task(s, g + eps v_T/|v_T|) - Q_task(s, g)) / temperature)
   fixed                    beta = beta_fixed
@@ -36,10 +38,11 @@ def _need(x, name: str, coupling: str):
     return x
 
 
-def agreement(inputs: CouplingInputs, **_) -> Tensor:
+def agreement(inputs: CouplingInputs, margin: float = 0.0, **_) -> Tensor:
     grad_q = _need(inputs.grad_q_task, "grad_q_task", "agreement")
     v_t = _need(inputs.teacher_direction, "teacher_direction", "agreement")
-    return nn.functional.cosine_similarity(grad_q, v_t, dim=-1, eps=1e-8).clamp_min(0.0)
+    cos = nn.functional.cosine_similarity(grad_q, v_t, dim=-1, eps=1e-8)
+    return ((cos - margin) / (1.0 - margin)).clamp_min(0.0)
 
 
 def threshold(inputs: CouplingInputs, threshold: float = 0.0, **_) -> Tensor:

@@ -16,6 +16,21 @@ def test_agreement_is_clipped_cosine_of_critic_gradient_and_teacher_direction():
     torch.testing.assert_close(beta, torch.tensor([1.0, 0.0, 0.0, 2 ** -0.5]))
 
 
+def test_agreement_margin_removes_the_noise_floor_of_unrelated_directions():
+    """Eq. 2 gives directions with no relation beta = E[max(0, cos)] = 0.156 in the 7-D tangent; with
+    the margin of one random cosine's spread (1/sqrt(7)) it is 0.052, while full agreement stays 1."""
+    torch.manual_seed(0)
+    a, b = torch.randn(20000, 7), torch.randn(20000, 7)
+    assert _beta("agreement", grad_q_task=a, teacher_direction=b).mean().item() == pytest.approx(0.156, abs=0.005)
+    margin = 7 ** -0.5
+    floor = coupling_beta("agreement", CouplingInputs(grad_q_task=a, teacher_direction=b), step=10, warmup_steps=0,
+                          beta_0=0.5, margin=margin)
+    assert floor.mean().item() == pytest.approx(0.052, abs=0.005)  # a third of the floor
+    same = coupling_beta("agreement", CouplingInputs(grad_q_task=a[:3], teacher_direction=2 * a[:3]), step=10,
+                         warmup_steps=0, beta_0=0.5, margin=margin)
+    torch.testing.assert_close(same, torch.ones(3))
+
+
 def test_warmup_returns_beta_0_and_none_is_zero():
     grad_q = torch.tensor([[1.0, 0.0]])
     assert _beta("agreement", step=0, grad_q_task=grad_q, teacher_direction=-grad_q).item() == pytest.approx(0.3)

@@ -170,6 +170,7 @@ def coupling_weights(policy, s: Tensor, batch: SegmentBatch, teacher_obs: Tensor
     beta = coupling_beta(
         c.coupling, inputs, step=step, warmup_steps=c.warmup_steps, beta_0=c.beta_0,
         threshold=c.coupling_threshold, step_size=c.coupling_step_size, temperature=c.coupling_temperature,
+        margin=c.coupling_margin,
         beta_fixed=c.beta_fixed,
     )
     return beta, {"beta_mean": beta.mean().item(), "beta_std": beta.std().item() if beta.numel() > 1 else 0.0}

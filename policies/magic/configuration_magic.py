@@ -71,6 +71,10 @@ class MagicConfig(PreTrainedConfig):
     coupling: str = "agreement"  # one of lerobot_magic.coupling.COUPLINGS
     beta_0: float = 0.5  # beta during warm-up
     warmup_steps: int = 1000  # N_warm, in Learner updates
+    # agreement: cosines below this count as no agreement. 1/sqrt(7) = the std of the cosine between
+    # unrelated directions in the 7-D subgoal tangent; 0 is Eq. 2 as printed, whose beta is 0.156 on
+    # average for a Teacher unrelated to Q_task (DESIGN.md, "Coupling").
+    coupling_margin: float = 7 ** -0.5
     coupling_threshold: float = 0.0  # A5: trust when R_T > this
     coupling_step_size: float = 0.1  # A6: subgoal step along v_T when measuring the advantage
     coupling_temperature: float = 0.1  # A6: sigmoid temperature of the advantage
@@ -103,6 +107,8 @@ class MagicConfig(PreTrainedConfig):
             raise ValueError(f"time_shift must be in (0, horizon={self.horizon}); got {self.time_shift}")
         if self.brain_actor not in ("flow", "one_step"):
             raise ValueError(f"brain_actor must be 'flow' or 'one_step'; got {self.brain_actor!r}")
+        if not 0.0 <= self.coupling_margin < 1.0:
+            raise ValueError(f"coupling_margin must be in [0, 1); got {self.coupling_margin}")
         if self.subgoal_candidates < 1:
             raise ValueError(f"subgoal_candidates must be >= 1; got {self.subgoal_candidates}")
         if self.eye_backbone not in ("state", "cnn", "vc1"):
