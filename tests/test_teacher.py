@@ -27,6 +27,30 @@ def test_infonce_on_hand_built_energies():
     assert info["infonce_accuracy"] == 0.5  # a tie (row 1) is not a correct ranking
     with pytest.raises(ValueError, match="energy_neg must be"):
         infonce_loss(pos, torch.zeros(3, 2))
+    # a dropped negative leaves the softmax: row 1 is then uniform over 2 classes
+    loss, _ = infonce_loss(pos, neg, valid=torch.tensor([[True, True], [True, False]]))
+    assert abs(loss.item() - (torch.log(torch.tensor(2.0)).item() + 2 * torch.exp(torch.tensor(-10.0)).item()) / 2) < 1e-4
+
+
+def test_a_time_shifted_copy_of_the_positive_is_no_negative(monkeypatch):
+    """At an episode's end the expert holds still, so its segment H/2 steps later is the same segment:
+    that row's time-shifted negative is dropped, every other negative kept."""
+    from lerobot_magic.teacher import reward_field
+
+    seen = {}
+
+    def spy(energy_pos, energy_neg, temperature, valid=None):
+        seen["valid"] = valid
+        return infonce_loss(energy_pos, energy_neg, temperature, valid)
+
+    monkeypatch.setattr(reward_field, "infonce_loss", spy)
+    tau = _segments()
+    shifted = tau.roll(1, 1)
+    shifted[:2] = tau[:2]  # two rows hold still
+    teacher = Teacher(8, 16, 32, 16, 0.1, TeacherWeights(lambda_fm=0.0))
+    loss, _ = teacher.loss_from_features(torch.randn(8, 16), tau, shifted)
+    assert torch.isfinite(loss)
+    assert seen["valid"][:, 0].tolist() == [False, False] + [True] * 6 and seen["valid"][:, 1:].all()
 
 
 def test_structured_negatives_are_each_kind():

@@ -27,11 +27,16 @@ class EnergyHead(nn.Module):
         return self.net(torch.cat([s, tau.flatten(-2)], dim=-1)).squeeze(-1)
 
 
-def infonce_loss(energy_pos: Tensor, energy_neg: Tensor, temperature: float = 1.0) -> tuple[Tensor, dict]:
-    """energy_pos (B,), energy_neg (B, K) -> loss and the accuracy of ranking the positive first."""
+def infonce_loss(energy_pos: Tensor, energy_neg: Tensor, temperature: float = 1.0,
+                 valid: Tensor | None = None) -> tuple[Tensor, dict]:
+    """energy_pos (B,), energy_neg (B, K) -> loss and the accuracy of ranking the positive first.
+    `valid` (B, K) drops negatives that are no negatives (a copy of their positive)."""
     if energy_neg.ndim != 2 or energy_neg.shape[0] != energy_pos.shape[0]:
         raise ValueError(f"energy_neg must be (B, K) with B={energy_pos.shape[0]}; got {tuple(energy_neg.shape)}")
-    logits = -torch.cat([energy_pos[:, None], energy_neg], dim=1) / temperature
+    logits_neg = -energy_neg / temperature
+    if valid is not None:
+        logits_neg = logits_neg.masked_fill(~valid, float("-inf"))
+    logits = torch.cat([-energy_pos[:, None] / temperature, logits_neg], dim=1)
     target = torch.zeros(logits.shape[0], dtype=torch.long, device=logits.device)
     loss = nn.functional.cross_entropy(logits, target)
     accuracy = (logits[:, 0] > logits[:, 1:].max(1).values).float().mean()  # ties do not count

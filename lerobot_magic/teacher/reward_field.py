@@ -71,16 +71,22 @@ class Teacher(nn.Module):
                 names += [f"learner{k}" if extra_negatives.shape[1] > 1 else "learner"
                           for k in range(extra_negatives.shape[1])]
             energy_pos, energy_neg = self.ebm(s, tau), self.ebm(s, negatives)
-            nce, nce_info = infonce_loss(energy_pos, energy_neg, w.temperature)
+            # Where the expert holds still (an episode's last frames) the time-shifted segment is the
+            # positive itself: no negative, so it leaves the softmax instead of pulling E_pos up.
+            valid = torch.ones_like(energy_neg, dtype=torch.bool)
+            if w.negatives == "structured":
+                valid[:, 0] = (negatives[:, 0] - tau).abs().flatten(1).amax(1) > 1e-4
+            nce, nce_info = infonce_loss(energy_pos, energy_neg, w.temperature, valid)
             # Without this the energies drift together and R_EBM walks into the clip (seen in training).
             energy_reg = w.energy_reg * (energy_pos.pow(2).mean() + energy_neg.pow(2).mean())
             loss = loss + nce + energy_reg
             info.update(nce_info, energy_reg=energy_reg.item())
             with torch.no_grad():  # how far R_EBM separates experts from each negative kind (free: energies exist)
                 margin = (energy_neg - energy_pos[:, None]) / w.temperature
-                info["ebm_margin"] = margin.mean().item()
+                info["ebm_margin"] = margin[valid].mean().item()
                 for k, name in enumerate(names):
-                    info[f"ebm_margin_{name}"] = margin[:, k].mean().item()
+                    kept = valid[:, k]
+                    info[f"ebm_margin_{name}"] = margin[kept, k].mean().item() if kept.any() else 0.0
         if w.lambda_fm > 0:
             fm_loss, fm_info = self.fm.loss(s, tau)
             loss = loss + fm_loss
