@@ -212,3 +212,17 @@ def test_model_card_states_how_the_policy_was_made(tmp_path, monkeypatch):
     for text in ("A0", "PickCube-v1", "1234", "30% / 20%", "10% / 0%", "0.420", "library_name: lerobot"):
         assert text in card, text
     assert calls == ["validate", ("create", "me/magic-pickcube"), ("upload", "me/magic-pickcube", str(tmp_path))]
+
+
+def test_episode_outcomes_follow_rows_in_play_order_and_the_ring_keeps_it():
+    from lerobot_magic.game.replay import episode_outcomes
+
+    terminated = torch.tensor([False, False, True, False, False, False, False])
+    truncated = torch.tensor([False, False, False, False, True, False, False])
+    reward = torch.tensor([0.0, 0.0, 0.9, 0.0, 0.0, 0.0, 0.0])
+    succeeded, finished = episode_outcomes(terminated, truncated, reward)
+    assert succeeded.tolist() == [True] * 3 + [False] * 4  # a success, then a time-out
+    assert finished.tolist() == [True] * 5 + [False] * 2  # the last episode has not ended yet
+    ring = SegmentReplay(3)
+    ring.add({"i": torch.arange(5)})
+    assert ring.ordered()["i"].tolist() == [2, 3, 4]

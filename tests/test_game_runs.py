@@ -39,7 +39,8 @@ def test_every_preset_plays_and_logs(tmp_path, preset):
     betas = [r["coupling/beta_mean"] for r in rows]
     assert all(0.0 <= b <= 1.0 for b in betas)
     saved = json.loads((tmp_path / "summary.json").read_text())
-    assert set(saved) >= {"success_before", "success_after", "beta", "env_steps_per_s"}
+    assert set(saved) >= {"success_before", "success_after", "beta", "env_steps_per_s", "critic_auc"}
+    assert saved["critic_auc"] is None or 0.0 <= saved["critic_auc"] <= 1.0
     # the game's own rate excludes its evaluations (rounded to 0.1 s, hence the tolerance)
     assert 0 < saved["play_s"] < saved["wall_s"] and saved["env_steps_per_s"] == pytest.approx(240 / saved["play_s"], rel=0.02)
     assert (tmp_path / "game_curves.png").stat().st_size > 10_000

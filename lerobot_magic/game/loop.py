@@ -26,7 +26,8 @@ from lerobot_magic.game.interventions import QueryCounter, QueryGate
 from lerobot_magic.game.observe import RRD_NAME, MetricsLog, RerunLog, plot_curves
 from lerobot_magic.game.players import Players, check_finite
 from lerobot_magic.game.presets import build_configs
-from lerobot_magic.game.replay import SegmentReplay, demo_transitions, make_transitions, to_tensor_obs
+from lerobot_magic.game.replay import (SegmentReplay, demo_transitions, episode_outcomes, make_transitions,
+                                      to_tensor_obs)
 from lerobot_magic.game.segment_env import SegmentEnv
 from lerobot_magic.segments import actions_to_segment, subgoal_of
 
@@ -321,6 +322,11 @@ class Game:
         rows = self.metrics.rows()
         betas = [r["coupling/beta_mean"] for r in rows if "coupling/beta_mean" in r]
         play_s = self.state["elapsed_s"] - self.state.get("eval_s", 0.0)
+        critic_auc = None
+        if self.env.num_envs == 1 and len(self.online):
+            rows = self.online.ordered()  # one env: rows in play order, so episodes can be followed
+            succeeded, finished = episode_outcomes(rows["terminated"], rows["truncated"], rows["reward"])
+            critic_auc = self.players.critic_auc({k: v[finished] for k, v in rows.items()}, succeeded[finished])
         evals = self.state["evals"]
         return {
             "preset": self.cfg.preset, "description": self.preset_description, "task": self.cfg.env.task,
@@ -336,6 +342,8 @@ class Game:
             # The game's own rate: env steps and Learner updates per second of playing, evaluations excluded.
             "play_s": round(play_s, 1), "env_steps_per_s": round(self.state["env_step"] / max(play_s, 1e-9), 1),
             "learner_updates_per_s": round(self.players.updates / max(play_s, 1e-9), 2),
+            # Does Q_task know which online rows belong to episodes that succeeded? (ROC AUC; None: one class)
+            "critic_auc": critic_auc,
             "rerun": str(self.rerun.path) if self.rerun.path else None, "last_metrics": last_row,
         }
 

@@ -128,6 +128,21 @@ class Players:
         """Q_task(s, g) clipped to [0, 1]: with the sparse success reward it estimates (discounted) success."""
         return self.policy.critic.q_task(s, g).min(0).values.clamp(0.0, 1.0)
 
+    @torch.no_grad()
+    def critic_auc(self, rows: dict[str, Tensor], succeeded: Tensor) -> float | None:
+        """How well Q_task(s, g) tells rows of episodes that succeeded from rows of episodes that failed:
+        the area under the ROC curve (0.5: no idea, 1: perfect), on the game's own online rows."""
+        if succeeded.all() or not succeeded.any():
+            return None
+        q = torch.cat([self.policy.critic.q_task(self.policy.encode(self.policy_obs(chunk, "obs/")),
+                                                 chunk["subgoal"].to(self.device)).min(0).values.cpu()
+                       for chunk in ({k: v[i : i + 4096] for k, v in rows.items()}
+                                     for i in range(0, len(succeeded), 4096))])
+        ranks = torch.empty(len(q))
+        ranks[q.argsort()] = torch.arange(len(q), dtype=torch.float32)
+        pos, neg = int(succeeded.sum()), int((~succeeded).sum())
+        return float((ranks[succeeded].sum() - pos * (pos - 1) / 2) / (pos * neg))
+
     # ------------------------------------------------------------------ Learner
     def learner_update(self, rows: dict[str, Tensor]) -> dict[str, float]:
         """One Learner step of the shared objective (learner/objective.py) on replay rows."""

@@ -68,6 +68,12 @@ class SegmentReplay:
         idx = torch.randint(0, self.size, (n,), generator=generator)
         return {k: v[idx] for k, v in self.storage.items()}
 
+    def ordered(self) -> dict[str, Tensor]:
+        """Every stored row, oldest first (the ring's insertion order)."""
+        start = self.cursor if self.size == self.capacity else 0
+        idx = (start + torch.arange(self.size)) % self.capacity
+        return {k: v[idx] for k, v in self.storage.items()}
+
     def where(self, key: str) -> Tensor:
         """Indices of rows whose boolean column `key` is set."""
         return torch.nonzero(self.storage[key][: self.size], as_tuple=False).squeeze(-1)
@@ -81,6 +87,20 @@ class SegmentReplay:
         if state["size"]:
             self.add(state["storage"])
         self.size, self.cursor = state["size"], state["cursor"]
+
+
+def episode_outcomes(terminated: Tensor, truncated: Tensor, reward: Tensor) -> tuple[Tensor, Tensor]:
+    """(succeeded, finished) per row of one env's rows in play order: whether the row's episode ended
+    in success (a rewarded termination), and whether it ended at all within these rows."""
+    n = len(terminated)
+    succeeded = torch.zeros(n, dtype=torch.bool)
+    finished = torch.zeros(n, dtype=torch.bool)
+    start = 0
+    for i in torch.nonzero(terminated | truncated).squeeze(-1).tolist():
+        succeeded[start : i + 1] = bool(terminated[i]) and float(reward[i]) > 0
+        finished[start : i + 1] = True
+        start = i + 1
+    return succeeded, finished
 
 
 def discounted_sum(rewards: Tensor, num_steps: Tensor, gamma: float) -> Tensor:
