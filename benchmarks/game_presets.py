@@ -102,10 +102,13 @@ def main() -> None:
             "evals": [r["evals"] for r in per_seed],
         }
     result = {"task": args.task, "checkpoint": str(args.checkpoint), "env_steps": args.env_steps,
-              "eval_episodes": args.eval_episodes, "seeds": args.seeds, "presets": table}
+              "num_demos": args.num_demos, "eval_episodes": args.eval_episodes, "eval_seed": args.eval_seed,
+              "seeds": args.seeds, "machine": "2 CPU cores, no GPU", "presets": table}
+    if "A0" in table and "A1" in table:
+        result["h1"] = h1(table["A0"]["curve"], table["A1"]["curve"])
     args.output_dir.mkdir(parents=True, exist_ok=True)
-    (args.output_dir / "game_presets.json").write_text(json.dumps(result, indent=2))
-    plot(table, args, args.output_dir / "game_presets.png")
+    (args.output_dir / f"{args.results_name}.json").write_text(json.dumps(result, indent=2))
+    plot(table, args, args.output_dir / f"{args.results_name}.png")
     print(f"{'preset':6} {'once before':>12} {'once after':>11} {'end after':>10} {'beta':>6} {'queries':>8}")
     for preset, row in table.items():
         beta = "-" if row["beta_mean"] is None else f"{row['beta_mean']:.2f}"
@@ -130,7 +133,9 @@ def h1(a0: dict, a1: dict) -> dict:
     m1 = dict(zip(a1["env_step"], a1["success_once_mean"]))
     final = m1[points[-1]]
     reach = next((s for s in points if m0[s] >= final), None)
-    return {"a0_at_or_above_a1_everywhere": all(m0[s] >= m1[s] for s in points),
+    # With no gain for A1 "reaching A1's final success" is trivial: read the gains first.
+    return {"a0_gain": m0[points[-1]] - m0[points[0]], "a1_gain": final - m1[points[0]],
+            "a0_at_or_above_a1_everywhere": all(m0[s] >= m1[s] for s in points),
             "a1_final_success_once": final, "a0_env_steps_to_reach_it": reach, "a1_env_steps": points[-1],
             "a0_within_half": reach is not None and reach <= points[-1] / 2}
 

@@ -48,4 +48,5 @@ def test_game_curves_average_over_seeds_and_h1_reads_them():
     h1 = game_presets.h1(a0, a1)
     assert h1["a0_at_or_above_a1_everywhere"] and h1["a1_final_success_once"] == pytest.approx(0.6)
     assert h1["a0_env_steps_to_reach_it"] == 5000 and h1["a0_within_half"]
+    assert h1["a0_gain"] == pytest.approx(0.6) and h1["a1_gain"] == pytest.approx(0.4)
     assert not game_presets.h1(a1, a0)["a0_at_or_above_a1_everywhere"]
