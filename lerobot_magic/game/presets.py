@@ -50,7 +50,8 @@ def get_preset(name: str) -> Preset:
 def build_configs(game, policy_config):
     """(GameConfig, MagicConfig, description) of a run: the preset's values over the given configs
     (`--preset=custom` keeps them as given). The game's N_warm becomes the policy's warm-up, since the
-    game counts its own Learner updates; its actor decides which Brain acts, and how many candidates. Only training knobs may change, never the architecture."""
+    game counts its own Learner updates; its actor decides which Brain acts, and how many candidates.
+    Only training knobs may change, never the architecture."""
     if game.preset == "custom":
         game_values, policy_values, description = {}, {}, "custom (flags as given)"
     else:
