@@ -50,13 +50,13 @@ class Brain(nn.Module):
         noise = self.draw_noise(s) if noise is None else noise
         return self.one_step(torch.cat([s, noise], dim=-1))
 
-    def distillation_loss(self, s: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """(mean |mu(s, z) - flow(s, z)|^2, mu(s, z), z) for fresh z: the one-step policy's anchor to the flow."""
+    def distillation_loss(self, s: Tensor) -> tuple[Tensor, Tensor]:
+        """(mean |mu(s, z) - flow(s, z)|^2, mu(s, z)) for fresh z: the one-step policy's anchor to the flow."""
         noise = self.draw_noise(s)
         with torch.no_grad():
             target = self.sample(s, noise)
         g = self.act(s, noise)
-        return (g - target).pow(2).mean(), g, noise
+        return (g - target).pow(2).mean(), g
 
 
 def importance_weights(q_values: Tensor, alpha: float) -> Tensor:

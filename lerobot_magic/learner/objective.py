@@ -218,7 +218,7 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
     else:
         bc = s.sum() * 0
     s_c = s.detach()
-    distill, g_mu, _ = p.brain.distillation_loss(s_c)
+    distill, g_mu = p.brain.distillation_loss(s_c)
     info = {"brain/loss": bc.item(), "brain/distill_loss": distill.item()}
     if objective.actor == "bc" or (objective.actor == "fql" and step < objective.q_warmup):
         return bc + distill, info
