@@ -161,3 +161,85 @@ class RobotSegmentEnv:
     def close(self) -> None:
         if self.on_close is not None:  # otherwise the caller owns the arm and the teleoperator (it connected them)
             self.on_close()
+
+
+# ---------------------------------------------------------------------------- a real arm from the command line
+def wait_for_reset(seconds: float, what: str = "episode"):
+    """`reset_scene` for a person at a real arm: time to put the scene back, as `lerobot-record`'s reset
+    phase gives (`--dataset.reset_time_s`)."""
+
+    def reset(seed: int) -> None:
+        if seconds > 0:
+            print(f"{what} {seed}: reset the scene ({seconds:.0f} s)", flush=True)
+            time.sleep(seconds)
+
+    return reset
+
+
+def arm_evaluator(adapter, events, reset_scene: Callable[[int], None], max_episode_steps: int, hz: float = 30.0):
+    """The game's evaluation on a real arm: `n_episodes` episodes of the policy alone through the 30 Hz
+    `MagicDriver` (the loop `magic-drive` runs), each ended by the person's `success` / `failure` /
+    `terminate_episode` event or by `max_episode_steps`; success is the person's `success`."""
+    from lerobot_magic.robots.driver import MagicDriver
+
+    def run(policy, preprocessor, postprocessor, n_episodes: int, seed: int) -> dict:
+        policy.eval()
+        driver = MagicDriver(policy, preprocessor, postprocessor, adapter.observe, adapter.command, hz=hz)
+        successes = 0
+        for episode in range(n_episodes):
+            reset_scene(seed + episode)
+            outcome = {"success": False}
+
+            def ended() -> bool:
+                e = read_events(events)
+                outcome["success"] |= e.get(SUCCESS, False)
+                return e.get(SUCCESS, False) or e.get(FAILURE, False) or e.get(TERMINATE, False)
+
+            driver.run(max_episode_steps, done=ended)
+            successes += int(outcome["success"])
+        return {"success_once": successes / max(n_episodes, 1), "success_at_end": successes / max(n_episodes, 1),
+                "n_episodes": n_episodes, "ticks": driver.report.summary() if n_episodes else {}}
+
+    return run
+
+
+def arm_game(robot_config, teleop_config, events_config, policy_config, obs_keys: list[str], task: str,
+             max_episode_steps: int, reset_time_s: float, hz: float = 30.0, seed: int = 0, safety=None):
+    """(env, evaluator) for `magic-finetune --robot.type=... --teleop.type=... [--events.type=...]`: the arm
+    (`robots/arms.py`), the person's teleoperator, and what reports their takeovers and episode ends
+    (`--events`, default the teleoperator itself: a leader arm reports none, so pair it with a keyboard),
+    all built by LeRobot's factories and connected; the env's `close()` disconnects them."""
+    from lerobot.teleoperators.utils import make_teleoperator_from_config
+
+    from lerobot_magic.robots.arms import connect_arm, policy_cameras
+
+    if teleop_config is None:
+        raise ValueError("a game on an arm needs the person's device: --teleop.type=so101_leader (or keyboard_ee, "
+                         "gamepad, ...) so they can take over")
+    robot, adapter = connect_arm(robot_config, task, policy_cameras(policy_config), safety)
+    devices = []
+    try:
+        teleop = make_teleoperator_from_config(teleop_config)
+        teleop.connect()
+        devices.append(teleop)
+        events = None
+        if events_config is not None:
+            events = make_teleoperator_from_config(events_config)
+            events.connect()
+            devices.append(events)
+        reset = wait_for_reset(reset_time_s)
+
+        def close() -> None:
+            for device in devices:
+                device.disconnect()
+            robot.disconnect()
+
+        env = RobotSegmentEnv(adapter, teleop, obs_keys, policy_config.horizon, max_episode_steps, reset_scene=reset,
+                              events=events, hz=hz, realtime=True, seed=seed, on_close=close)
+    except BaseException:
+        for device in devices:
+            device.disconnect()
+        robot.disconnect()
+        raise
+    return env, arm_evaluator(adapter, events or teleop, wait_for_reset(reset_time_s, "evaluation episode"),
+                              max_episode_steps, hz)

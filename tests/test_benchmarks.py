@@ -88,3 +88,49 @@ def test_failure_modes_reads_the_sims_grasp_and_distances():
     finally:
         env.close()
     assert abs(row["min_tcp_cube_distance_m"] - start) < 0.01
+
+
+def test_teacher_on_policy_scores_a_teacher_that_points_at_the_expert_as_right():
+    """At a real PickCube decision with the expert's own lookahead segment: a Teacher whose direction is the
+    way to the expert's segment is pulled back along the oracle's direction (cosine 1, the same Muscle noise
+    for both); the other figures are what they say; `summarise` groups by outcome and grasp."""
+    import teacher_on_policy
+    import torch
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
+
+    from conftest import TINY_POLICY
+    from lerobot_magic.envs.maniskill import OBS_TCP_POSE
+    from lerobot_magic.game.config import GameConfig
+    from lerobot_magic.game.players import Players
+    from lerobot_magic.game.replay import to_tensor_obs
+    from lerobot_magic.game.segment_env import SegmentEnv
+    from lerobot_magic.segments import actions_to_segment
+    from lerobot_policy_magic import MagicConfig
+
+    torch.manual_seed(0)
+    meta = LeRobotDatasetMetadata("local/pickcube_state", root=STATE_DATASET)
+    policy = make_policy(MagicConfig(**TINY_POLICY), ds_meta=meta)
+    pre, _ = make_pre_post_processors(policy.config, dataset_stats=meta.stats)
+    env = SegmentEnv("PickCube-v1", horizon=policy.config.horizon, seed=3_000_000, with_expert=True)
+    try:
+        env.reset()
+        obs = to_tensor_obs({k: env.obs[k] for k in policy.config.input_features})
+        decision = Players(policy, pre, GameConfig(teacher="learned")).decide(obs)
+        lookahead = env.expert_lookahead()
+    finally:
+        env.close()
+    tau_expert = actions_to_segment(torch.from_numpy(lookahead.actions), obs[OBS_TCP_POSE], policy.config.position_scale)
+    policy.teacher.direction = lambda teacher_obs, tau: tau_expert - tau  # the oracle's direction
+    row = teacher_on_policy.score_decision(policy, decision, tau_expert, direction_times=[0.5])
+    assert row["teacher_cos"] == pytest.approx(1.0, abs=1e-4)
+    assert -1.0 <= row["critic_cos"] <= 1.0 and -1.0 <= row["teacher_cos_t0.5"] <= 1.0 and 0.0 <= row["beta"] <= 1.0
+    expected_error = float((decision.subgoal[0, :3] - tau_expert[0, -1, :3]).norm()) * policy.config.position_scale
+    assert row["subgoal_error_m"] == pytest.approx(expected_error, rel=1e-5)
+    assert row["ranks_expert_higher"] == (row["r_teacher_expert"] > row["r_teacher_learner"])
+    rows = [{"episode": 0, "succeeded": True, "grasped": False, **row},
+            {"episode": 1, "succeeded": False, "grasped": True, **row, "teacher_cos": -1.0}]
+    summary = teacher_on_policy.summarise(rows)
+    assert summary["episodes"] == 2 and summary["succeeded"] == 1
+    assert summary["failed_episodes"]["teacher_cos_mean"] == -1.0 and summary["before_grasp"]["teacher_cos_mean"] == 1.0
+    assert summary["all"]["teacher_cos_positive"] == 0.5 and "teacher_cos_t0.5_mean" in summary["all"]

@@ -141,6 +141,47 @@ def test_fql_actor_climbs_q_shaped_without_raising_the_critic(tiny):
         LearnerObjective(actor="fql", actor_q="max")
 
 
+def test_the_teachers_direction_moves_the_one_step_policy_towards_the_expert_as_far_as_beta_trusts_it(tiny):
+    """With teacher_direction_weight > 0 the one-step policy's subgoal moves along the Teacher's direction
+    pulled back through the Muscle (here the oracle's: towards the expert's segment), scaled by beta_t at
+    (s, mu): with beta = 1 it comes closer to the expert's subgoal; with beta = 0 the term is zero, and
+    without a Teacher signal it is not computed. A flat critic leaves only this term to move mu."""
+    policy, _ = tiny
+    policy = copy.deepcopy(policy)
+    for name in ("q_task", "q_shaped"):
+        setattr(policy.critic, name, Constant(1.0))
+    B = 32
+    target = torch.zeros(B, 16, 10)
+    target[..., 0] = torch.linspace(0.0, 1.0, 16)  # the expert moves +1 unit along x, holding the identity rotation
+    target[..., 3], target[..., 7], target[..., 9] = 1.0, 1.0, 1.0
+    batch = hand_batch(policy, B=B, tau_expert=target)
+    s = policy.encode(batch.obs).detach()
+    objective = LearnerObjective(actor="fql", distill_weight=0.0, teacher_direction_weight=1.0)
+    signal = OracleTeacher(reward_clip=5.0)
+    z = torch.randn(B, 10)
+    gap = lambda: (policy.brain.act(s, z)[:, :3] - target[:, -1, :3]).norm(dim=-1).mean().item()  # noqa: E731
+
+    def train(coupling: str, steps: int = 30) -> float:
+        policy.use_config(dataclasses.replace(policy.config, coupling=coupling, beta_fixed=1.0, warmup_steps=0))
+        opt = torch.optim.Adam(policy.brain.one_step.parameters(), lr=1e-3)
+        for _ in range(steps):
+            opt.zero_grad()
+            loss, info = actor_loss(policy, batch, s, objective, step=10, signal=signal)
+            loss.backward()
+            opt.step()
+        return info
+
+    start = gap()
+    info = train("none")
+    assert info["brain/direction_beta_mean"] == 0.0 and gap() == pytest.approx(start, abs=1e-6)
+    info = train("fixed")
+    assert info["brain/direction_beta_mean"] == 1.0 and gap() < start - 0.05
+    _, info = actor_loss(policy, batch, s, objective, step=10)  # no signal: no Teacher term
+    assert "brain/direction_beta_mean" not in info
+    with pytest.raises(ValueError, match="teacher_direction_weight"):
+        LearnerObjective(actor="fql", teacher_direction_weight=-1.0)
+
+
 def test_subgoals_are_scored_as_executed_and_compared_in_the_tangent_chart():
     g = torch.tensor([[0.1, -0.2, 0.3, 2.0, 0.1, 0.0, 0.3, 0.5, 0.1, 0.7]], requires_grad=True)
     c = canonical_subgoal(g)

@@ -230,10 +230,10 @@ def test_robot_errors_name_what_is_wrong(tmp_path):
         UR3eConfig(host="fake", lookahead_time=0.5)
 
 
-def test_kinesthetic_demos_with_lerobot_record_then_magic_trains_on_them(tmp_path):
+@pytest.fixture(scope="module")
+def ur3e_run(tmp_path_factory):
     """lerobot-record itself, with the ur3e robot in freedrive and the ur3e_freedrive teleoperator (both on
     the in-process fake arm), then magic-convert ur3e and two magic-train steps."""
-    import json
     import os
     import subprocess
     import sys
@@ -241,6 +241,7 @@ def test_kinesthetic_demos_with_lerobot_record_then_magic_trains_on_them(tmp_pat
     from lerobot_magic.data.convert_robots import convert_ur3e
     from lerobot_magic.scripts.train import TrainConfig, train
 
+    tmp_path = tmp_path_factory.mktemp("ur3e_run")
     record = [str(Path(sys.executable).parent / "lerobot-record"), "--robot.type=ur3e", "--robot.host=fake",
               "--robot.freedrive=true", f"--robot.calibration_dir={tmp_path / 'cal'}", "--teleop.type=ur3e_freedrive",
               "--teleop.host=fake", f"--teleop.calibration_dir={tmp_path / 'cal'}", "--dataset.repo_id=local/ur3e_demo",
@@ -249,24 +250,31 @@ def test_kinesthetic_demos_with_lerobot_record_then_magic_trains_on_them(tmp_pat
               "--dataset.fps=10", "--display_data=false"]
     proc = subprocess.run(record, capture_output=True, text=True, timeout=300, env=dict(os.environ, HF_HUB_OFFLINE="1"))
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    info = json.loads((tmp_path / "rec" / "meta" / "info.json").read_text())
-    assert info["features"]["action"]["names"] == ["x", "y", "z", "roll", "pitch", "yaw", "gripper"]
     summary = convert_ur3e(tmp_path / "rec", tmp_path / "magic")
-    assert summary["episodes"] == 2 and summary["rewards_added"]
+    result = train(TrainConfig(dataset_root=tmp_path / "magic", dataset_repo_id="local/magic", output_dir=tmp_path / "train",
+                               steps=2, batch_size=8, eval_episodes=0, progress=False))
+    return {"root": tmp_path, "conversion": summary, "train": result}
+
+
+def test_kinesthetic_demos_with_lerobot_record_then_magic_trains_on_them(ur3e_run):
+    """The recording, its conversion and the training of the fixture above, then the checkpoint driving the
+    (fake) arm at 30 Hz through magic-drive."""
+    import json
+
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    tmp_path, summary, result = ur3e_run["root"], ur3e_run["conversion"], ur3e_run["train"]
+    info = json.loads((tmp_path / "rec" / "meta" / "info.json").read_text())
+    assert info["features"]["action"]["names"] == ["x", "y", "z", "roll", "pitch", "yaw", "gripper"]
+    assert summary["episodes"] == 2 and summary["rewards_added"]
     frame = LeRobotDataset("local/magic", root=tmp_path / "magic")[0]
     controller_pose = FakeURController()  # the fake arm starts at HOME_Q and nobody moved it
     expected = torch.tensor(controller_pose.tcp_pose(), dtype=torch.float64)
     np.testing.assert_allclose(frame["observation.tcp_pose"][:3].numpy(), expected[:3].numpy(), atol=1e-5)
     np.testing.assert_allclose(frame["action"][:3].numpy(), expected[:3].numpy(), atol=1e-5)  # the pose it was held at
     assert frame["observation.state"].shape == (7,)  # six joints and the gripper
-    result = train(TrainConfig(dataset_root=tmp_path / "magic", dataset_repo_id="local/magic", output_dir=tmp_path / "train",
-                               steps=2, batch_size=8, eval_episodes=0, progress=False))
     assert result["steps"] == 2
 
-    # ... and the checkpoint drives the (fake) arm at 30 Hz through magic-drive.
-    from lerobot_magic.robots.ur3e.fake_rtde import FakeRTDE
     from lerobot_magic.scripts.drive import main as drive
 
     before = FakeRTDE.shared().controller.servo_commands
@@ -274,3 +282,70 @@ def test_kinesthetic_demos_with_lerobot_record_then_magic_trains_on_them(tmp_pat
                      f"--robot.calibration_dir={tmp_path / 'cal'}", "--ticks=15"])
     assert summary["ticks"]["ticks"] == 15 and summary["arm"]["commands"] == 15
     assert FakeRTDE.shared().controller.servo_commands > before  # the targets were streamed with servoL
+
+
+def test_magic_finetune_plays_on_the_fake_ur3e_with_a_persons_takeovers(ur3e_run, tmp_path):
+    """`magic-finetune --robot.type=ur3e --teleop.type=...`: LeRobot's factories build the arm (here the in-process
+    fake controller) and the person's end-effector teleoperator (scripted: LeRobot's Teleoperator interface and
+    keyboard_ee's action layout); when they take over, their deltas drive the arm through `UR3eAdapter.follow`,
+    and those segments are flagged and join D_E; evaluation runs on the arm and ends on the person's success."""
+    import arm_helpers  # noqa: F401  (registers --teleop.type=scripted_person)
+
+    from lerobot_magic.game.config import GameConfig
+    from lerobot_magic.game.loop import Game
+    from lerobot_magic.robots.arms import register_devices
+    from lerobot_magic.scripts.cli import parse_config
+
+    register_devices()
+    root = ur3e_run["root"]
+    args = [f"--policy.path={ur3e_run['train']['checkpoint']}", f"--dataset_root={root / 'magic'}",
+            "--dataset_repo_id=local/magic", "--robot.type=ur3e", "--robot.host=fake",
+            f"--robot.calibration_dir={root / 'cal'}", "--teleop.type=scripted_person", "--teleop.intervene_from=12",
+            "--teleop.intervene_for=24", "--teleop.success_at=5", "--env.task=Pick up the cube.",
+            "--env.max_episode_steps=20", "--env.reset_time_s=0", "--preset=A1", "--env_steps=40", "--learning_starts=8",
+            "--batch_size=8", "--eval_episodes=1", "--rerun=off", "--progress=false"]
+    with pytest.raises(ValueError, match="needs the person's device"):
+        parse_config(GameConfig, "magic-finetune", [a for a in args if not a.startswith("--teleop")]
+                     + [f"--output_dir={tmp_path / 'refused'}"]).validate()
+    cfg = parse_config(GameConfig, "magic-finetune", args + [f"--output_dir={tmp_path / 'game'}"])
+    before = FakeRTDE.shared().controller.servo_commands
+    game = Game(cfg)
+    person = game.env.teleop
+    demo_rows = len(game.expert_buffer)
+    summary = game.run()
+    assert summary["env_steps"] == 40 and summary["human_takeovers"] >= 1 and person.actions > 0
+    # the person's "success" at the 6th event read ended the evaluation episode before it: success once
+    assert game.state["evals"][0]["success_once"] == 1.0 and [e["n_episodes"] for e in game.state["evals"]] == [1, 1]
+    online = game.online.ordered()
+    taken = online["intervention"]
+    assert taken.any() and not taken[0]  # the policy drives first
+    assert len(game.expert_buffer) == demo_rows + int(taken.sum())  # the person's segments joined D_E
+    first = int(torch.nonzero(taken)[0])
+    # the person held (+1, 0, -0.5) and "close": their targets walk along +x and down, the gripper closed
+    n = int(online["num_steps"][first])
+    walk = (online["tau"][first, n - 1, :3] - online["tau"][first, 0, :3]) * game.policy.config.position_scale
+    assert n >= 2 and walk[0] > 0.004 and walk[2] < -0.002 and abs(walk[1]) < 0.5 * walk[0]
+    assert (online["tau"][first, :n, 9] == -1.0).all()
+    assert FakeRTDE.shared().controller.servo_commands > before and not person.is_connected  # closed by the game
+    assert (tmp_path / "game" / "summary.json").exists()
+
+
+def test_ur3e_follows_a_pose_or_end_effector_deltas(robot):
+    """`UR3eAdapter.follow`: an absolute pose teleoperator's target is sent as it is; LeRobot's end-effector
+    teleoperators' deltas (keyboard_ee, gamepad) step the present TCP by `ee_step_m`, orientation held, and
+    their gripper 0 / 1 / 2 closes / keeps / opens; anything else is refused by name."""
+    from lerobot_magic.robots.ur3e.ur3e import UR3eAdapter
+
+    robot, _ = robot
+    adapter = UR3eAdapter(robot, "task", ee_step_m=0.02)
+    pose = _target(robot, dx=0.01)
+    sent = adapter.follow(pose)
+    assert sent.tolist() == pytest.approx([pose[k] for k in ("x", "y", "z", "roll", "pitch", "yaw", "gripper")], abs=1e-6)
+    here = _target(robot)
+    sent = adapter.follow({"delta_x": 0.0, "delta_y": -1.0, "delta_z": 0.5, "gripper": 0.0})
+    assert sent[:3].tolist() == pytest.approx([here["x"], here["y"] - 0.02, here["z"] + 0.01], abs=1e-6)
+    assert sent[3:6].tolist() == pytest.approx([here["roll"], here["pitch"], here["yaw"]], abs=1e-5)
+    assert sent[6] == -1.0  # 0: close
+    assert adapter.follow({"delta_x": 0.0, "delta_y": 0.0, "delta_z": 0.0, "gripper": 1.0})[6] == -1.0  # 1: stay
+    with pytest.raises(KeyError, match="neither a pose"):
+        adapter.follow({"shoulder.pos": 0.0})

@@ -6,9 +6,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot.configs.default import WandBConfig
+from lerobot.robots.config import RobotConfig
+from lerobot.teleoperators.config import TeleoperatorConfig
 
 from lerobot_magic.data.shipped import missing_dataset_hint, shipped_dataset
 from lerobot_magic.learner.objective import ACTORS  # FQL on Q_shaped, ISFM, or BC on D_E (A9, A10)
+from lerobot_magic.robots.so101.arm import SO101Safety
 from lerobot_magic.teacher.signal import TEACHER_SIGNALS as TEACHERS  # learned, scripted expert (A4), none
 QUERIES = ("none", "random", "thrifty", "dagger")  # when the scripted expert is asked (see interventions.py)
 SUCCESS_JOINS = ("off", "frames", "decisions")  # how the game's own successful episodes join D_E
@@ -42,12 +45,23 @@ class GameEnvConfig:
     # person at the leader arm), or the name of an arm the caller passes as Game(env=...). `task` is then free
     # text; takeovers are the person's (LeRobot's is_intervention events).
     robot: str | None = None
+    # A real arm (--robot.type=... on GameConfig): its control rate, and the time a person gets to put the
+    # scene back between episodes (lerobot-record's reset phase).
+    hz: float = 30.0
+    reset_time_s: float = 15.0
 
 
 @dataclass
 class GameConfig:
     policy: PolicySource = field(default_factory=PolicySource)
     env: GameEnvConfig = field(default_factory=GameEnvConfig)
+    # The game on a real arm, with LeRobot's configs as lerobot-record takes them (robots/online.py::arm_game):
+    # --robot.type=so101_follower|so100_follower|ur3e ..., --teleop.type=so101_leader|keyboard_ee|gamepad ... (the
+    # person's takeovers), --events.type=keyboard ... when the teleoperator reports no events (a leader arm).
+    robot: RobotConfig | None = None
+    teleop: TeleoperatorConfig | None = None
+    events: TeleoperatorConfig | None = None
+    safety: SO101Safety = field(default_factory=SO101Safety)  # an SO-101's IK target limits (a UR3e has its own)
     dataset_root: Path = field(default_factory=shipped_dataset)  # expert demos: D_E and the demo replay
     dataset_repo_id: str = "local/pickcube_state"
     num_demos: int | None = None  # D_E = the first N episodes of the dataset (None: all), as magic-train's flag
@@ -74,6 +88,9 @@ class GameConfig:
     subgoal_candidates: int = 1  # act with the best of this many Brain samples by Q_shaped (1: the sample itself)
     distill_weight: float = 10.0  # fql actor: pull of the one-step policy towards the flow Brain (FQL's alpha)
     actor_q: str = "mean"  # fql actor: climb the twin heads' "mean" (FQL's default) or their "min" (pessimistic)
+    # fql actor: weight of the Teacher's direction v_T (pulled back to the subgoal, gated by beta_t) in the one-step
+    # policy's update; 0: the Teacher acts only through the reward Q_shaped learns (the paper as printed)
+    teacher_direction_weight: float = 0.0
     alpha: float = 1.0  # isfm actor: entropy temperature (> 0, Proposition 1) ...
     alpha_relative: bool = True  # ... in units of the batch's mean spread (std) of Q among a state's candidates
     actor_candidates: int = 4  # isfm actor: Brain samples per state weighed against the buffer's subgoal
@@ -130,10 +147,16 @@ class GameConfig:
     def validate(self) -> None:
         from lerobot_magic.envs.maniskill import task_spec
 
-        if self.env.robot is None:
+        if self.robot is not None and self.env.robot not in (None, self.robot.type):
+            raise ValueError(f"--robot.type={self.robot.type} is the arm; drop --env.robot={self.env.robot}")
+        arm = self.env.robot or (self.robot.type if self.robot is not None else None)
+        if self.robot is not None and self.teleop is None:
+            raise ValueError(f"--robot.type={self.robot.type}: the game on an arm needs the person's device, "
+                             "--teleop.type=so101_leader (with --events.type=keyboard), keyboard_ee or gamepad")
+        if arm is None:
             task_spec(self.env.task)
         elif self.teacher == "oracle" or self.queries != "none" or self.env.num_workers != 1:
-            raise ValueError(f"--env.robot={self.env.robot}: an arm plays one env with the human's takeovers; the "
+            raise ValueError(f"--robot {arm}: an arm plays one env with the human's takeovers; the "
                              f"oracle Teacher and expert queries need a simulator (got --teacher={self.teacher}, "
                              f"--queries={self.queries}, --env.num_workers={self.env.num_workers})")
         if not (Path(self.dataset_root) / "meta" / "info.json").exists():

@@ -32,6 +32,8 @@ from lerobot_magic.game.segment_env import SegmentEnv
 from lerobot_magic.segments import actions_to_segment, subgoal_of
 
 
+ARM_EPISODE_STEPS = 600  # a real arm's episode budget without --env.max_episode_steps: 20 s at 30 Hz
+
 # ---------------------------------------------------------------------------- setup
 def load_policy(cfg: GameConfig, checkpoint: Path | None = None):
     """The policy and its processors: from a checkpoint (the offline one, or the game's own on resume)
@@ -133,6 +135,13 @@ class Game:
             from lerobot_magic.robots.so101.sim import game_env
 
             env, evaluator = game_env(c.horizon, cfg.env.max_episode_steps, self.state["env_seeds"] or cfg.env_seed)
+        elif env is None and cfg.robot is not None:  # a real arm, its person's teleoperator and events (LeRobot's)
+            from lerobot_magic.robots.online import arm_game
+
+            seeds = self.state["env_seeds"]
+            env, evaluator = arm_game(cfg.robot, cfg.teleop, cfg.events, c, self.obs_keys, cfg.env.task,
+                                      cfg.env.max_episode_steps or ARM_EPISODE_STEPS, cfg.env.reset_time_s,
+                                      cfg.env.hz, seeds[0] if seeds else cfg.env_seed, cfg.safety)
         self.evaluator = evaluator
         self.env = env if env is not None else make_segment_env(cfg, c.horizon, self.state["env_seeds"], self.needs_expert)
         # An .rrd cannot be appended to: a resumed run records into its own file.
@@ -341,10 +350,11 @@ class Game:
                 if self.state["env_step"] >= next_save and self.state["env_step"] < cfg.env_steps:
                     self.save()
                     next_save += cfg.save_freq
+            bar.close()
+            after = self.evaluate()  # before the env closes: on an arm, the evaluation drives the same arm
         finally:
             bar.close()
             self.env.close()
-        after = self.evaluate()
         self.state["elapsed_s"] = time.time() - start
         final = self.save()
         summary = self.summary(final, after, last_row)
@@ -401,6 +411,7 @@ class Game:
             "beta": {"mean": float(np.mean(betas)) if betas else None, "std": float(np.std(betas)) if betas else None,
                      "last": betas[-1] if betas else None},
             "queries": asdict(self.counter), "success_rows_joined": self.state.get("success_rows_joined", 0),
+            "human_takeovers": self.state.get("human_takeovers", 0),
             "checkpoint": str(final), "wall_s": round(self.state["elapsed_s"], 2),
             # The game's own rate: env steps and Learner updates per second of playing, evaluations excluded.
             "play_s": round(play_s, 2), "env_steps_per_s": round(self.state["env_step"] / max(play_s, 1e-9), 1),

@@ -57,7 +57,7 @@ class Players:
         self.policy, self.preprocessor, self.cfg = policy, preprocessor, cfg
         self.device = next(policy.parameters()).device
         self.objective = LearnerObjective(actor=cfg.actor, distill_weight=cfg.distill_weight, q_warmup=cfg.warmup_steps,
-                                          actor_q=cfg.actor_q,
+                                          actor_q=cfg.actor_q, teacher_direction_weight=cfg.teacher_direction_weight,
                                           actor_candidates=cfg.actor_candidates, alpha=cfg.alpha,
                                           alpha_relative=cfg.alpha_relative, fit_muscle=cfg.finetune_muscle,
                                           critic_weight=policy.config.critic_weight)

@@ -139,6 +139,10 @@ class LearnerObjective:
     actor_candidates: int = 4  # isfm: Brain samples per state weighed against the row's subgoal
     alpha: float = 1.0  # isfm: entropy temperature (> 0, Proposition 1) ...
     alpha_relative: bool = True  # ... in units of the batch's mean spread (std) of Q among a state's candidates
+    # fql: weight of the Teacher's direction in the one-step policy's update, beta_t v_T / mean|v_T| at
+    # (s, mu(s, z)): the Teacher's vector field in subgoal space steers the actor directly, gated by the
+    # coupling, instead of only through the reward Q_shaped learns (DESIGN.md "The Teacher's direction").
+    teacher_direction_weight: float = 0.0
     fit_muscle: bool = True  # keep fitting the Muscle to the expert rows' segments
     critic_weight: float = 1.0  # weight of the TD losses
 
@@ -151,31 +155,52 @@ class LearnerObjective:
             raise ValueError(f"distill_weight must be >= 0; got {self.distill_weight}")
         if self.actor_q not in ("mean", "min"):
             raise ValueError(f"actor_q must be 'mean' or 'min'; got {self.actor_q!r}")
+        if self.teacher_direction_weight < 0:
+            raise ValueError(f"teacher_direction_weight must be >= 0; got {self.teacher_direction_weight}")
 
 
 # ---------------------------------------------------------------------------- the terms
-def coupling_weights(policy, s: Tensor, batch: SegmentBatch, teacher_obs: Tensor, r_teacher: Tensor,
-                     signal: TeacherSignal, step: int) -> tuple[Tensor, dict]:
-    """beta_t per row at the Learner's (s, g): the configured coupling of the Teacher's direction,
-    pulled back through the Muscle's Jacobian, against grad_g Q_task. `step` (Learner updates so far)
-    drives the warm-up."""
+def teacher_pullback(policy, s: Tensor, g: Tensor, tcp_pose: Tensor, teacher_obs: Tensor, signal: TeacherSignal,
+                     tau_expert: Tensor | None) -> tuple[Tensor, Tensor]:
+    """(v_T, tau): the Teacher's direction v_T = J^T v~_T (B, 10) at the Muscle's segment tau for (s, g),
+    pulled back through the Muscle's Jacobian d tau / d g (one VJP)."""
+    direction = lambda tau: signal.direction(teacher_obs, tau, tau_expert)  # noqa: E731
+    return policy.muscle.pullback(s, g, tcp_pose, direction, num_steps=policy.config.coupling_flow_steps)
+
+
+def coupling_beta_at(policy, s: Tensor, g: Tensor, v_t: Tensor | None, r_teacher: Tensor, step: int) -> Tensor:
+    """beta_t per row at (s, g) by the configured coupling; `v_t` is the pulled-back Teacher direction
+    (None during the warm-up or for couplings that do not read it)."""
     c = policy.config
-    g = batch.subgoal
     inputs = CouplingInputs(teacher_reward=r_teacher, subgoal=g)
-    if c.coupling in ("agreement", "advantage") and step >= c.warmup_steps:
-        direction = lambda tau: signal.direction(teacher_obs, tau, batch.tau_expert)  # noqa: E731
-        v_t, _ = policy.muscle.pullback(s, g, batch.obs[OBS_TCP_POSE], direction, num_steps=c.coupling_flow_steps)
+    if v_t is not None:
         grad_q = policy.critic.task_value_gradient(s, g)
         if c.coupling == "agreement":  # the cosine of real motions: both covectors in the 7-D tangent chart
             v_t, grad_q = tangent_covector(g, v_t), tangent_covector(g, grad_q)
         inputs.teacher_direction, inputs.grad_q_task = v_t, grad_q
         inputs.q_task = lambda g_: policy.critic.q_task(s, g_).min(0).values
-    beta = coupling_beta(
+    return coupling_beta(
         c.coupling, inputs, step=step, warmup_steps=c.warmup_steps, beta_0=c.beta_0,
         threshold=c.coupling_threshold, step_size=c.coupling_step_size, temperature=c.coupling_temperature,
-        margin=c.coupling_margin,
-        beta_fixed=c.beta_fixed,
+        margin=c.coupling_margin, beta_fixed=c.beta_fixed,
     )
+
+
+def needs_direction(policy, step: int) -> bool:
+    """Whether the coupling reads the Teacher's direction at this update (after its warm-up)."""
+    return policy.config.coupling in ("agreement", "advantage") and step >= policy.config.warmup_steps
+
+
+def coupling_weights(policy, s: Tensor, batch: SegmentBatch, teacher_obs: Tensor, r_teacher: Tensor,
+                     signal: TeacherSignal, step: int) -> tuple[Tensor, dict]:
+    """beta_t per row at the Learner's (s, g): the configured coupling of the Teacher's direction,
+    pulled back through the Muscle's Jacobian, against grad_g Q_task. `step` (Learner updates so far)
+    drives the warm-up."""
+    g = batch.subgoal
+    v_t = None
+    if needs_direction(policy, step):
+        v_t, _ = teacher_pullback(policy, s, g, batch.obs[OBS_TCP_POSE], teacher_obs, signal, batch.tau_expert)
+    beta = coupling_beta_at(policy, s, g, v_t, r_teacher, step)
     return beta, {"beta_mean": beta.mean().item(), "beta_std": beta.std().item() if beta.numel() > 1 else 0.0}
 
 
@@ -206,11 +231,13 @@ def critic_loss(policy, batch: SegmentBatch, s: Tensor, s_next: Tensor, signal: 
     return weight * (q_task_loss + q_shaped_loss), info
 
 
-def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjective, step: int = 0
-               ) -> tuple[Tensor, dict]:
+def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjective, step: int = 0,
+               signal: TeacherSignal | None = None) -> tuple[Tensor, dict]:
     """The Brain's loss: flow matching on the expert rows' subgoals (behaviour cloning, every actor) and
     the one-step policy's distillation to the flow, plus by actor
-      "fql":  -Q_shaped(s, mu(s, z)) / mean|Q_shaped| (the critic frozen; Park et al. 2025's actor);
+      "fql":  -Q_shaped(s, mu(s, z)) / mean|Q_shaped| (the critic frozen; Park et al. 2025's actor), and
+              with `teacher_direction_weight` w > 0 and a `signal`: -w beta_t <v_T, mu(s, z)> / mean|v_T|,
+              v_T the Teacher's direction pulled back at (s, mu(s, z)), beta_t the coupling there;
       "isfm": importance-sampling flow matching over the row's subgoal and M flow samples, weighted by
               softmax(Q_shaped / alpha) (the paper's reading before the game measured it; DESIGN.md).
     The critics' terms see s through a stop-gradient: the Eye learns from the generative losses."""
@@ -232,7 +259,11 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
         # Dividing by mean |Q| (detached) makes the distillation weight mean the same at any reward scale.
         q_loss = -q.mean() / q.abs().mean().detach().clamp_min(1e-6)
         info.update({"brain/q_loss": q_loss.item(), "brain/q_mean": q.mean().item()})
-        return bc + objective.distill_weight * distill + q_loss, info
+        loss = bc + objective.distill_weight * distill + q_loss
+        if objective.teacher_direction_weight > 0 and signal is not None:
+            loss = loss + teacher_direction_loss(p, batch, s_c, g_mu, objective.teacher_direction_weight, signal,
+                                                 step, info)
+        return loss, info
     B, M = len(batch), objective.actor_candidates
     with torch.no_grad():
         samples = p.brain.sample(s_c.repeat_interleave(M, 0)).view(B, M, -1)
@@ -252,6 +283,24 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
     return loss + distill, info
 
 
+def teacher_direction_loss(policy, batch: SegmentBatch, s: Tensor, g_mu: Tensor, weight: float,
+                           signal: TeacherSignal, step: int, info: dict) -> Tensor:
+    """-w beta_t <v_T, mu> / mean|v_T|: the one-step policy's subgoal moves along the Teacher's direction
+    at its own subgoal, as far as the coupling trusts it there. v_T is normalised by its batch mean norm
+    (detached), so w means the same whatever the FM head's scale, and rows keep their relative lengths."""
+    p = policy
+    g = g_mu.detach()
+    teacher_obs = p.teacher_obs_of(batch.obs)
+    tcp = batch.obs[OBS_TCP_POSE]
+    v_t, tau = teacher_pullback(p, s, g, tcp, teacher_obs, signal, batch.tau_expert)
+    with torch.no_grad():
+        r_teacher = signal.reward(teacher_obs, tau, batch.tau_expert)
+    beta = coupling_beta_at(p, s, g, v_t if needs_direction(p, step) else None, r_teacher, step)
+    v_unit = (v_t / v_t.norm(dim=-1).mean().clamp_min(1e-8)).detach()
+    info.update({"brain/direction_beta_mean": beta.mean().item(), "brain/direction_norm": v_t.norm(dim=-1).mean().item()})
+    return -weight * (beta[:, None] * v_unit * g_mu).sum(-1).mean()
+
+
 def muscle_loss(policy, batch: SegmentBatch, s: Tensor) -> tuple[Tensor, dict]:
     """Conditional flow matching of the Muscle on the expert rows' segments (their own subgoals)."""
     expert = batch.expert
@@ -269,7 +318,7 @@ def learner_loss(policy, batch: SegmentBatch, objective: LearnerObjective, signa
     with torch.no_grad():  # s' only feeds the critics' targets: no backward through the Eye for it
         s_next = policy.encode(batch.next_obs)
     terms = [critic_loss(policy, batch, s, s_next, signal, step, objective.critic_weight),
-             actor_loss(policy, batch, s, objective, step)]
+             actor_loss(policy, batch, s, objective, step, signal)]
     if objective.fit_muscle:
         terms.append(muscle_loss(policy, batch, s))
     loss = sum(term for term, _ in terms)

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from lerobot.robots.config import RobotConfig
 
+from lerobot_magic.robots.arms import ARM_TYPES, register_devices
 from lerobot_magic.robots.so101.arm import SO101Safety
 from lerobot_magic.scripts.cli import parse_config
 
@@ -41,51 +42,39 @@ class DriveConfig:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    import lerobot.robots.so_follower  # noqa: F401  (registers so101_follower)
-
-    import lerobot_magic.robots.ur3e  # noqa: F401  (registers ur3e, so that naming it gets a clear answer)
-
+    register_devices()
     cfg = parse_config(DriveConfig, "magic-drive", argv)
     if cfg.policy_path is None:
         raise SystemExit("magic-drive: --policy_path=<MAGIC checkpoint> is required")
     if not cfg.sim and cfg.robot is None:
         raise SystemExit("magic-drive: give --robot.type=so101_follower --robot.port=... or --sim=true")
-    if cfg.robot is not None and cfg.robot.type not in ("so101_follower", "so100_follower", "ur3e"):
-        raise SystemExit(f"magic-drive drives an SO-101 (so101_follower) or a UR3e (ur3e); got --robot.type={cfg.robot.type}")
+    if cfg.robot is not None and cfg.robot.type not in ARM_TYPES:  # before the checkpoint loads: a quick answer
+        raise SystemExit(f"magic-drive drives one of {list(ARM_TYPES)}; got --robot.type={cfg.robot.type}")
     import lerobot_policy_magic  # noqa: F401  (registers the policy)
     from lerobot.policies.factory import make_pre_post_processors
     from lerobot_policy_magic import MagicPolicy
 
+    from lerobot_magic.robots.arms import connect_arm, policy_cameras
     from lerobot_magic.robots.driver import MagicDriver
-    from lerobot_magic.robots.so101.arm import SO101Bridge
-    from lerobot_magic.robots.so101.drive import SO101Adapter
 
     policy = MagicPolicy.from_pretrained(cfg.policy_path)
     pre, post = make_pre_post_processors(policy.config, pretrained_path=cfg.policy_path)
     policy.eval()
-    cameras = tuple(k.removeprefix("observation.images.") for k in policy.config.camera_keys)
+    cameras = policy_cameras(policy.config)
     if cfg.sim:
+        from lerobot_magic.robots.so101.arm import SO101Bridge
+        from lerobot_magic.robots.so101.drive import SO101Adapter
         from lerobot_magic.robots.so101.sim import TASK_DESCRIPTION, SimSO100Follower, so100_kinematics, so100_safety
 
         robot = SimSO100Follower(max_episode_steps=cfg.ticks)
         robot.reset(cfg.seed)
         bridge = SO101Bridge(safety=so100_safety(), kinematics=so100_kinematics())
-        task = cfg.task or TASK_DESCRIPTION
+        adapter = SO101Adapter(robot, bridge, cfg.task or TASK_DESCRIPTION, cameras)
     else:
-        from lerobot.robots.utils import make_robot_from_config
-
-        robot = make_robot_from_config(cfg.robot)
-        robot.connect()
-        missing = [c for c in cameras if c not in cfg.robot.cameras]
-        if missing:
-            raise SystemExit(f"magic-drive: the policy reads cameras {list(cameras)}; --robot.cameras lacks {missing}")
-        task = cfg.task or ""
-    if cfg.sim or cfg.robot.type != "ur3e":
-        adapter = SO101Adapter(robot, bridge if cfg.sim else SO101Bridge(safety=cfg.safety), task, cameras)
-    else:
-        from lerobot_magic.robots.ur3e.ur3e import UR3eAdapter
-
-        adapter = UR3eAdapter(robot, task, cameras)
+        try:
+            robot, adapter = connect_arm(cfg.robot, cfg.task or "", cameras, cfg.safety)
+        except ValueError as e:
+            raise SystemExit(f"magic-drive: {e}") from e
     driver = MagicDriver(policy, pre, post, adapter.observe, adapter.command, hz=cfg.hz, realtime=not cfg.sim)
     try:
         ticks = driver.run(cfg.ticks, done=(lambda: robot.done) if cfg.sim else (lambda: False))

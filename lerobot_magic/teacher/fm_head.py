@@ -5,9 +5,10 @@
   target tau - x_0 at a few fixed (x_0, t) probes. An expert-like tau is a point the flow was trained
   to reach, so its velocities point at it (cos -> 1); an off-distribution tau gets cos near 0 or below.
   Probes use a fixed seed so the reward is a deterministic function of (s, tau).
-- Directional signal v~_T(s, tau) = v_Theta(tau, t_dir | s): evaluated at the candidate itself, late
-  on the path, v = (E[x_1 | x_t = tau] - tau) / (1 - t), i.e. it points from tau towards the expert
-  segments the Teacher expects from s.
+- Directional signal v~_T(s, tau) = v_Theta(tau, t_dir | s): evaluated at the candidate itself,
+  v = (E[x_1 | x_t = tau] - tau) / (1 - t), i.e. it points from tau towards the expert segments the
+  Teacher expects from s. Late times (t_dir = 0.9) are sharp near the demos; earlier ones were trained on
+  noisier x_t and so extrapolate better to the Learner's off-demo segments (MagicConfig.teacher_direction_time).
 """
 
 from __future__ import annotations
@@ -50,8 +51,9 @@ class FlowHead(nn.Module):
         v = self.velocity(path.x_t, t, s.repeat(P, 1))
         return nn.functional.cosine_similarity(v, path.dx_t, dim=-1).view(P, B).mean(0)
 
-    def direction(self, s: Tensor, tau: Tensor) -> Tensor:
-        """v~_T (B, H, 10): where the Teacher would move this segment."""
+    def direction(self, s: Tensor, tau: Tensor, time: float | None = None) -> Tensor:
+        """v~_T (B, H, 10): where the Teacher would move this segment, read at path time `time`
+        (default `direction_time`)."""
         x = tau.flatten(1)
-        t = torch.full((x.shape[0],), self.direction_time, device=x.device, dtype=x.dtype)
+        t = torch.full((x.shape[0],), self.direction_time if time is None else time, device=x.device, dtype=x.dtype)
         return self.velocity(x, t, s).view_as(tau)

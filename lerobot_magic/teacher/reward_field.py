@@ -28,6 +28,7 @@ class TeacherWeights:
     negatives: str = "structured"  # "structured" (K=4 kinds) or "naive" (A7)
     temperature: float = 0.1  # InfoNCE temperature; R_EBM = -E / temperature
     energy_reg: float = 1.0  # weight of mean(E^2): InfoNCE ignores a common shift of E, this pins E near 0
+    direction_time: float = 0.9  # the FM head's path time at which its velocity is the direction v~_T
 
 
 class Teacher(nn.Module):
@@ -111,7 +112,7 @@ class Teacher(nn.Module):
         ablation A2) the steepest descent of the energy, -grad_tau E, plays that role."""
         s = self.encoder(obs)
         if self.weights.lambda_fm > 0:
-            return self.fm.direction(s, tau)
+            return self.fm.direction(s, tau, self.weights.direction_time)
         tau = tau.detach().requires_grad_(True)
         with torch.enable_grad():
             (grad,) = torch.autograd.grad(self.ebm(s, tau).sum(), tau)

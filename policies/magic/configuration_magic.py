@@ -67,6 +67,10 @@ class MagicConfig(PreTrainedConfig):
     lambda_fm: float = 1.0
     reward_clip: float = 5.0  # R_max of Proposition 1
     teacher_negatives: str = "structured"  # "structured" (K=4 kinds) or "naive" (ablation A7)
+    # Where on its probability path the FM head's velocity is read as the direction v~_T (t in (0, 1)): late
+    # (0.9) is sharp near the demos and extrapolates badly at the Learner's off-demo segments; earlier reads a
+    # smoother field (DESIGN.md "The Teacher's direction").
+    teacher_direction_time: float = 0.9
     teacher_state_dim: int = 128
     teacher_batch_size: int | None = None  # offline: rows of each batch the Teacher's losses use (None: all)
 
@@ -110,6 +114,8 @@ class MagicConfig(PreTrainedConfig):
             raise ValueError(f"time_shift must be in (0, horizon={self.horizon}); got {self.time_shift}")
         if self.brain_actor not in ("flow", "one_step"):
             raise ValueError(f"brain_actor must be 'flow' or 'one_step'; got {self.brain_actor!r}")
+        if not 0.0 < self.teacher_direction_time < 1.0:
+            raise ValueError(f"teacher_direction_time must be in (0, 1); got {self.teacher_direction_time}")
         if not 0.0 <= self.coupling_margin < 1.0:
             raise ValueError(f"coupling_margin must be in [0, 1); got {self.coupling_margin}")
         if self.subgoal_candidates < 1:

@@ -181,5 +181,6 @@ class MagicPolicy(PreTrainedPolicy):
 
 
 def teacher_weights(config: MagicConfig) -> TeacherWeights:
-    """The Teacher's loss and reward weights of a config (lambda_EBM, lambda_FM, R_max, negatives)."""
-    return TeacherWeights(config.lambda_ebm, config.lambda_fm, config.reward_clip, config.teacher_negatives)
+    """The Teacher's loss and reward weights of a config (lambda_EBM, lambda_FM, R_max, negatives, direction time)."""
+    return TeacherWeights(config.lambda_ebm, config.lambda_fm, config.reward_clip, config.teacher_negatives,
+                          direction_time=config.teacher_direction_time)

@@ -338,8 +338,9 @@ class UR3eAdapter:
     converted ur3e recording (`magic-convert ur3e`: joints and gripper as the state, the TCP pose apart,
     the cameras), and each end-effector target sent as it is (the robot streams and clamps it)."""
 
-    def __init__(self, robot: UR3e, task: str, camera_keys: tuple[str, ...] = ()):
+    def __init__(self, robot: UR3e, task: str, camera_keys: tuple[str, ...] = (), ee_step_m: float = 0.01):
         self.robot, self.task, self.camera_keys = robot, task, camera_keys
+        self.ee_step_m = ee_step_m  # metres per unit of an end-effector teleoperator's delta (keyboard_ee, gamepad)
 
     def observe(self) -> dict:
         obs = self.robot.get_observation()
@@ -352,6 +353,28 @@ class UR3eAdapter:
 
     def command(self, ee: torch.Tensor) -> None:
         self.robot.send_action({k: float(v) for k, v in zip(ACTION_KEYS, ee)})
+
+    def follow(self, action: dict) -> torch.Tensor:
+        """A person's teleoperator action sent to the arm during a takeover; returns the pd_ee_pose target it
+        amounts to (7,), as streamed (after the robot's workspace clamp). Two kinds of teleoperator:
+          absolute   {x, y, z, roll, pitch, yaw, gripper} (a pose teleoperator), sent as it is;
+          deltas     LeRobot's end-effector teleoperators (keyboard_ee, gamepad): {delta_x, delta_y, delta_z}
+                     in [-1, 1] times `ee_step_m` onto the present TCP, orientation held, and `gripper`
+                     0 close / 1 stay / 2 open."""
+        if all(k in action for k in ACTION_KEYS):
+            target = {k: float(action[k]) for k in ACTION_KEYS}
+        elif all(f"delta_{c}" in action for c in "xyz"):
+            obs = self.robot.get_observation()
+            rotation = se3.quaternion_to_matrix(torch.tensor([[obs[k] for k in TCP_KEYS[3:]]], dtype=torch.float64))
+            roll, pitch, yaw = (float(v) for v in se3.matrix_to_euler_xyz(rotation)[0])
+            gripper = {0: -1.0, 2: 1.0}.get(int(round(float(action.get("gripper", 1)))), self.robot.gripper_command)
+            target = {**{c: obs[f"tcp.{c}"] + self.ee_step_m * float(action[f"delta_{c}"]) for c in "xyz"},
+                      "roll": roll, "pitch": pitch, "yaw": yaw, "gripper": gripper}
+        else:
+            raise KeyError(f"the teleoperator's action {sorted(action)} is neither a pose {list(ACTION_KEYS)} nor "
+                           "end-effector deltas (delta_x, delta_y, delta_z[, gripper])")
+        sent = self.robot.send_action(target)
+        return torch.tensor([sent[k] for k in ACTION_KEYS], dtype=torch.float32)
 
     def summary(self) -> dict:
         return self.robot.status()
