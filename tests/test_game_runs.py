@@ -28,7 +28,7 @@ def metric_rows(out: Path) -> list[dict]:
     return [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
 
 
-@pytest.mark.parametrize("preset", ["A0", "A1", "A2", "A3", "A4", "A5", "A6", "A7", "A9", "A10"])
+@pytest.mark.parametrize("preset", ["A0", "A1", "A2", "A3", "A4", "A5", "A6", "A7", "A9", "A10", "A0_dir", "A4_dir_beta1"])
 def test_every_preset_plays_and_logs(tmp_path, preset):
     game = Game(tiny_game(tmp_path, preset=preset))
     demo_rows = len(game.expert_buffer)
@@ -74,6 +74,13 @@ def test_every_preset_plays_and_logs(tmp_path, preset):
         assert all(r["teacher/reward_mean"] <= 0 for r in rows)  # -distance to the expert's segment
         tau, tau_expert = game.online.storage["tau"][: len(game.online)], game.online.storage["tau_expert"][: len(game.online)]
         assert not torch.allclose(tau, tau_expert)  # the expert's lookahead, not the Learner's own segment
+    if preset in ("A0_dir", "A4_dir_beta1"):  # the Teacher's direction steers the one-step policy, gated by beta
+        steered = [r for r in after_warmup if "brain/direction_beta_mean" in r]
+        assert steered and all(r["brain/direction_norm"] > 0 for r in steered)
+        assert all(0.0 <= r["brain/direction_beta_mean"] <= 1.0 for r in steered)
+    if preset == "A4_dir_beta1":
+        assert policy.config.coupling == "fixed" and all(r["brain/direction_beta_mean"] == 1.0 for r in steered)
+        assert all(r["coupling/beta_mean"] == 1.0 for r in after_warmup)
     if preset == "A5":
         assert all(abs(b * 16 - round(b * 16)) < 1e-6 for b in (r["coupling/beta_mean"] for r in after_warmup))
     if preset == "A6":

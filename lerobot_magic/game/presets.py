@@ -22,6 +22,8 @@ class Preset:
 MAGIC_POLICY = dict(coupling="agreement", lambda_ebm=1.0, lambda_fm=1.0, teacher_negatives="structured")
 MAGIC_GAME = dict(teacher="learned", actor="fql", queries="none")
 NO_TEACHER_POLICY = dict(coupling="none")
+TRUSTED_POLICY = {**MAGIC_POLICY, "coupling": "fixed", "beta_fixed": 1.0}
+DIRECTION = dict(teacher_direction_weight=1.0)
 
 PRESETS: dict[str, Preset] = {
     "A0": Preset("full MAGIC: learned EBM+FM Teacher, gradient-agreement coupling", MAGIC_POLICY, MAGIC_GAME),
@@ -38,6 +40,14 @@ PRESETS: dict[str, Preset] = {
                  NO_TEACHER_POLICY, dict(teacher="none", actor="bc", queries="dagger")),
     "A10": Preset("ThriftyDAgger: novelty- and risk-gated expert takeovers under a query budget; BC on D_E",
                   NO_TEACHER_POLICY, dict(teacher="none", actor="bc", queries="thrifty")),
+    # Beyond the paper's list (DESIGN.md "The Teacher's direction"): the Teacher's direction, pulled back to the
+    # subgoal, steers the one-step policy directly; with the agreement coupling, or trusted everywhere.
+    "A0_dir": Preset("A0 + the Teacher's direction in the actor, gated by the agreement coupling", MAGIC_POLICY,
+                     {**MAGIC_GAME, **DIRECTION}),
+    "A0_dir_beta1": Preset("A0 + the Teacher's direction in the actor, beta = 1 everywhere", TRUSTED_POLICY,
+                           {**MAGIC_GAME, **DIRECTION}),
+    "A4_dir_beta1": Preset("the oracle Teacher's direction in the actor, beta = 1 everywhere", TRUSTED_POLICY,
+                           {**MAGIC_GAME, **DIRECTION, "teacher": "oracle"}),
 }
 
 

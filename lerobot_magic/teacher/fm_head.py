@@ -7,7 +7,7 @@
   Probes use a fixed seed so the reward is a deterministic function of (s, tau).
 - Directional signal v~_T(s, tau) = v_Theta(tau, t_dir | s): evaluated at the candidate itself,
   v = (E[x_1 | x_t = tau] - tau) / (1 - t), i.e. it points from tau towards the expert segments the
-  Teacher expects from s. Late times (t_dir = 0.9) are sharp near the demos; earlier ones were trained on
+  Teacher expects from s. Late times (0.9) are sharp near the demos; earlier ones were trained on
   noisier x_t and so extrapolate better to the Learner's off-demo segments (MagicConfig.teacher_direction_time).
 """
 
@@ -21,7 +21,7 @@ from lerobot_magic import flow_matching as fm
 
 class FlowHead(nn.Module):
     def __init__(self, state_dim: int, segment_dim: int, hidden_dim: int, num_layers: int = 3,
-                 probe_times: tuple[float, ...] = (0.25, 0.5, 0.75), direction_time: float = 0.9,
+                 probe_times: tuple[float, ...] = (0.25, 0.5, 0.75), direction_time: float = 0.3,
                  probe_seed: int = 0):
         super().__init__()
         self.segment_dim = segment_dim

@@ -28,7 +28,7 @@ class TeacherWeights:
     negatives: str = "structured"  # "structured" (K=4 kinds) or "naive" (A7)
     temperature: float = 0.1  # InfoNCE temperature; R_EBM = -E / temperature
     energy_reg: float = 1.0  # weight of mean(E^2): InfoNCE ignores a common shift of E, this pins E near 0
-    direction_time: float = 0.9  # the FM head's path time at which its velocity is the direction v~_T
+    direction_time: float = 0.3  # the FM head's path time at which its velocity is the direction v~_T
 
 
 class Teacher(nn.Module):

@@ -68,9 +68,9 @@ class MagicConfig(PreTrainedConfig):
     reward_clip: float = 5.0  # R_max of Proposition 1
     teacher_negatives: str = "structured"  # "structured" (K=4 kinds) or "naive" (ablation A7)
     # Where on its probability path the FM head's velocity is read as the direction v~_T (t in (0, 1)): late
-    # (0.9) is sharp near the demos and extrapolates badly at the Learner's off-demo segments; earlier reads a
-    # smoother field (DESIGN.md "The Teacher's direction").
-    teacher_direction_time: float = 0.9
+    # (0.9) is sharp near the demos and extrapolates badly at the Learner's off-demo segments; 0.3 pointed at
+    # the expert's plan better on the Learner's own states (DESIGN.md "The Teacher's direction").
+    teacher_direction_time: float = 0.3
     teacher_state_dim: int = 128
     teacher_batch_size: int | None = None  # offline: rows of each batch the Teacher's losses use (None: all)
 
