@@ -182,3 +182,43 @@ def test_a_lerobot_format_libero_dataset_gets_the_same_end_effector_columns(tmp_
         add_magic_columns(tmp_path / "again", tmp_path / "twice")
     with pytest.raises(ValueError, match=r"'observation.state' has shape \(18,\)"):
         add_magic_columns(Path(__file__).parents[1] / "datasets" / "pickcube_state", tmp_path / "not_libero")
+
+
+# ---------------------------------------------------------------------------- LeRobot's libero env, assets from PyPI
+def test_missing_or_partial_libero_assets_name_the_fix(monkeypatch, tmp_path):
+    import importlib.util
+    from types import SimpleNamespace
+
+    from lerobot_magic.envs import libero_assets as assets
+
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: None)
+    with pytest.raises(assets.LiberoAssetsMissing, match=r"not installed .*pip install -e '\.\[libero\]'"):
+        assets.libero_assets()
+    (tmp_path / "assets" / "scenes").mkdir(parents=True)  # one wheel of five
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: SimpleNamespace(submodule_search_locations=[str(tmp_path)]))
+    with pytest.raises(assets.LiberoAssetsMissing, match=r"lacks \['articulated_objects', 'stable_hope_objects'"):
+        assets.libero_assets()
+
+
+@pytest.mark.timeout(600)
+def test_a_libero_object_task_builds_resets_and_steps_with_the_installed_assets():
+    """LeRobot's own libero env on libero_object task 0, its meshes from the `[libero]` extra's wheels (no Hub):
+    it builds, resets to its first init state, renders both cameras and steps."""
+    from lerobot_magic.envs.libero_assets import use_libero_assets
+
+    root = use_libero_assets()
+    from lerobot.envs.libero import LiberoEnv, _get_suite
+
+    suite = _get_suite("libero_object")
+    env = LiberoEnv(suite, 0, "libero_object", obs_type="pixels_agent_pos", observation_width=64, observation_height=64)
+    try:
+        obs, _ = env.reset(seed=0)
+        assert {k: v.shape for k, v in obs["pixels"].items()} == {"image": (64, 64, 3), "image2": (64, 64, 3)}
+        assert obs["pixels"]["image"].std() > 1.0  # a rendered scene, not a blank frame
+        assert "basket" in env.task_description
+        for _ in range(3):
+            obs, reward, terminated, _, info = env.step(np.zeros(7))
+        assert reward == 0.0 and not terminated and not info["is_success"]
+        assert env._env.env.custom_asset_dir == str(root)  # the scene was built from the installed tree
+    finally:
+        env.close()
