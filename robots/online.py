@@ -218,6 +218,12 @@ def arm_game(robot_config, teleop_config, events_config, policy_config, obs_keys
                          "gamepad, ...) so they can take over")
     robot, adapter = connect_arm(robot_config, task, policy_cameras(policy_config), safety)
     devices = []
+
+    def release() -> None:  # what the env's close() disconnects, or a failed setup leaves behind
+        for device in devices:
+            device.disconnect()
+        robot.disconnect()
+
     try:
         teleop = make_teleoperator_from_config(teleop_config)
         teleop.connect()
@@ -227,19 +233,11 @@ def arm_game(robot_config, teleop_config, events_config, policy_config, obs_keys
             events = make_teleoperator_from_config(events_config)
             events.connect()
             devices.append(events)
-        reset = wait_for_reset(reset_time_s)
-
-        def close() -> None:
-            for device in devices:
-                device.disconnect()
-            robot.disconnect()
-
-        env = RobotSegmentEnv(adapter, teleop, obs_keys, policy_config.horizon, max_episode_steps, reset_scene=reset,
-                              events=events, hz=hz, realtime=True, seed=seed, on_close=close)
+        env = RobotSegmentEnv(adapter, teleop, obs_keys, policy_config.horizon, max_episode_steps,
+                              reset_scene=wait_for_reset(reset_time_s), events=events, hz=hz, realtime=True, seed=seed,
+                              on_close=release)
     except BaseException:
-        for device in devices:
-            device.disconnect()
-        robot.disconnect()
+        release()
         raise
     return env, arm_evaluator(adapter, events or teleop, wait_for_reset(reset_time_s, "evaluation episode"),
                               max_episode_steps, hz)

@@ -350,7 +350,6 @@ class Game:
                 if self.state["env_step"] >= next_save and self.state["env_step"] < cfg.env_steps:
                     self.save()
                     next_save += cfg.save_freq
-            bar.close()
             after = self.evaluate()  # before the env closes: on an arm, the evaluation drives the same arm
         finally:
             bar.close()

@@ -261,8 +261,10 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
         info.update({"brain/q_loss": q_loss.item(), "brain/q_mean": q.mean().item()})
         loss = bc + objective.distill_weight * distill + q_loss
         if objective.teacher_direction_weight > 0 and signal is not None:
-            loss = loss + teacher_direction_loss(p, batch, s_c, g_mu, objective.teacher_direction_weight, signal,
-                                                 step, info)
+            direction, direction_info = teacher_direction_loss(p, batch, s_c, g_mu, objective.teacher_direction_weight,
+                                                               signal, step)
+            loss = loss + direction
+            info.update(direction_info)
         return loss, info
     B, M = len(batch), objective.actor_candidates
     with torch.no_grad():
@@ -284,7 +286,7 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
 
 
 def teacher_direction_loss(policy, batch: SegmentBatch, s: Tensor, g_mu: Tensor, weight: float,
-                           signal: TeacherSignal, step: int, info: dict) -> Tensor:
+                           signal: TeacherSignal, step: int) -> tuple[Tensor, dict]:
     """-w beta_t <v_T, mu> / mean|v_T|: the one-step policy's subgoal moves along the Teacher's direction
     at its own subgoal, as far as the coupling trusts it there. v_T is normalised by its batch mean norm
     (detached), so w means the same whatever the FM head's scale, and rows keep their relative lengths."""
@@ -297,8 +299,8 @@ def teacher_direction_loss(policy, batch: SegmentBatch, s: Tensor, g_mu: Tensor,
         r_teacher = signal.reward(teacher_obs, tau, batch.tau_expert)
     beta = coupling_beta_at(p, s, g, v_t if needs_direction(p, step) else None, r_teacher, step)
     v_unit = (v_t / v_t.norm(dim=-1).mean().clamp_min(1e-8)).detach()
-    info.update({"brain/direction_beta_mean": beta.mean().item(), "brain/direction_norm": v_t.norm(dim=-1).mean().item()})
-    return -weight * (beta[:, None] * v_unit * g_mu).sum(-1).mean()
+    info = {"brain/direction_beta_mean": beta.mean().item(), "brain/direction_norm": v_t.norm(dim=-1).mean().item()}
+    return -weight * (beta[:, None] * v_unit * g_mu).sum(-1).mean(), info
 
 
 def muscle_loss(policy, batch: SegmentBatch, s: Tensor) -> tuple[Tensor, dict]:
