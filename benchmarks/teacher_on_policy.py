@@ -80,8 +80,8 @@ def score_decision(policy, decision, tau_expert: torch.Tensor, direction_times: 
     v_teacher = tangent_covector(g, v_teacher_raw)
     grad_q = tangent_covector(g, policy.critic.task_value_gradient(s, g))
     at_times = {}
+    features = policy.teacher.encoder(teacher_obs) if direction_times else None
     for t_dir in direction_times:
-        features = policy.teacher.encoder(teacher_obs)
         v_t = pulled_back(lambda t: policy.teacher.fm.direction(features, t, t_dir))
         at_times[f"teacher_cos_t{t_dir:g}"] = float(cosine(tangent_covector(g, v_t), v_oracle)[0])
     beta = coupling_beta_at(policy, s, g, v_teacher_raw, r_learner, step=c.warmup_steps)  # after the warm-up

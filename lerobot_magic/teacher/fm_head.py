@@ -21,13 +21,11 @@ from lerobot_magic import flow_matching as fm
 
 class FlowHead(nn.Module):
     def __init__(self, state_dim: int, segment_dim: int, hidden_dim: int, num_layers: int = 3,
-                 probe_times: tuple[float, ...] = (0.25, 0.5, 0.75), direction_time: float = 0.3,
-                 probe_seed: int = 0):
+                 probe_times: tuple[float, ...] = (0.25, 0.5, 0.75), probe_seed: int = 0):
         super().__init__()
         self.segment_dim = segment_dim
         self.velocity = fm.MLPVelocity(segment_dim, state_dim, hidden_dim, num_layers)
         self.probe_times = probe_times
-        self.direction_time = direction_time
         self.probe_seed = probe_seed
 
     def loss(self, s: Tensor, tau: Tensor) -> tuple[Tensor, dict]:
@@ -51,9 +49,9 @@ class FlowHead(nn.Module):
         v = self.velocity(path.x_t, t, s.repeat(P, 1))
         return nn.functional.cosine_similarity(v, path.dx_t, dim=-1).view(P, B).mean(0)
 
-    def direction(self, s: Tensor, tau: Tensor, time: float | None = None) -> Tensor:
+    def direction(self, s: Tensor, tau: Tensor, time: float) -> Tensor:
         """v~_T (B, H, 10): where the Teacher would move this segment, read at path time `time`
-        (default `direction_time`)."""
+        (the Teacher's `TeacherWeights.direction_time`)."""
         x = tau.flatten(1)
-        t = torch.full((x.shape[0],), self.direction_time if time is None else time, device=x.device, dtype=x.dtype)
+        t = torch.full((x.shape[0],), time, device=x.device, dtype=x.dtype)
         return self.velocity(x, t, s).view_as(tau)
