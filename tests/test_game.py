@@ -9,7 +9,7 @@ import torch
 from lerobot_magic.game.config import GameConfig
 from lerobot_magic.game.interventions import QueryCounter, QueryGate
 from lerobot_magic.game.presets import PRESETS, get_preset
-from lerobot_magic.game.replay import SegmentReplay, demo_transitions, discounted_sum
+from lerobot_magic.game.replay import SegmentReplay, demo_transitions, discounted_sum, frame_transitions
 from lerobot_magic.game.schedules import RobbinsMonro, check_two_timescales, step_size_ratio
 
 OBS_KEYS = ["observation.state", "observation.tcp_pose", "observation.environment_state"]
@@ -130,6 +130,56 @@ def test_demo_transitions_end_episodes_as_the_data_says(state_dataset_root):
     assert torch.allclose(rows["subgoal"], rows["tau"][:, -1])
 
 
+def test_dense_demo_rows_shape_the_success_with_the_recorded_potential():
+    """The demo rows' R_env under the dense modes, by hand on one 6-frame episode (success from frame 4 on):
+    segments end where the sparse rule ends them; dense_potential telescopes to the successes + gamma^n phi(s_n)
+    - phi(s_0), phi(s_t) = frame t-1's next.dense_reward (frame 0: its own); normalized_dense pays
+    (1 - gamma) phi(s') per step and 1 for the success, which it holds from then on."""
+    n, gamma = 6, 0.5
+    tcp = torch.zeros(n, 7)
+    tcp[:, 3] = 1.0
+    actions = torch.zeros(n, 7)
+    actions[:, 3] = torch.pi
+    success = torch.tensor([False, False, False, False, True, True])
+    dense = torch.tensor([0.1, 0.2, 0.3, 0.4, 1.0, 1.0])
+    rows = {mode: frame_transitions({"observation.tcp_pose": tcp}, actions, success, torch.zeros(n, dtype=torch.long),
+                                    4, 2, gamma, 0.1, reward_mode=mode, dense_reward=dense)
+            for mode in ("sparse", "dense_potential", "normalized_dense")}
+    for mode in ("dense_potential", "normalized_dense"):
+        assert torch.equal(rows[mode]["num_steps"], rows["sparse"]["num_steps"])
+        assert torch.equal(rows[mode]["terminated"], rows["sparse"]["terminated"])
+    shaped = rows["dense_potential"]["reward"]
+    assert shaped[0] == pytest.approx(gamma**4 * 0.4 - 0.1)  # open: phi(s_4) is frame 3's reward
+    assert rows["sparse"]["num_steps"][2] == 3 and rows["sparse"]["terminated"][2]
+    assert shaped[2] == pytest.approx(gamma**2 + gamma**3 * 1.0 - 0.2)  # ends on frame 4's success
+    absorbing = rows["normalized_dense"]["reward"]
+    assert absorbing[0] == pytest.approx((1 - gamma) * (0.1 + 0.5 * 0.2 + 0.25 * 0.3 + 0.125 * 0.4))
+    assert absorbing[2] == pytest.approx((1 - gamma) * (0.3 + gamma * 0.4) + gamma**2)
+    with pytest.raises(ValueError, match="dense_reward"):
+        frame_transitions({"observation.tcp_pose": tcp}, actions, success, torch.zeros(n, dtype=torch.long),
+                          4, 2, gamma, 0.1, reward_mode="dense_potential")
+
+
+def test_dense_rewards_need_the_recorded_column(tmp_path):
+    """A dataset recorded without ManiSkill's dense reward (a LeRobot dataset from elsewhere) is refused by name."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    vector = lambda n: {"dtype": "float32", "shape": (n,), "names": None}  # noqa: E731
+    features = {"observation.state": vector(3), "observation.tcp_pose": vector(7), "action": vector(7),
+                "next.success": {"dtype": "bool", "shape": (1,), "names": None}}
+    dataset = LeRobotDataset.create("local/sparse_only", fps=20, features=features, root=tmp_path / "d", use_videos=False)
+    for t in range(3):
+        dataset.add_frame({"observation.state": np.zeros(3, np.float32), "action": np.zeros(7, np.float32),
+                           "observation.tcp_pose": np.array([0, 0, 0, 1, 0, 0, 0], np.float32),
+                           "next.success": np.array([t == 2]), "task": "pick"})
+    dataset.save_episode()
+    dataset.finalize()
+    keys = ["observation.state", "observation.tcp_pose"]
+    assert len(demo_transitions(tmp_path / "d", "local/sparse_only", 4, 2, 0.99, 0.1, keys)["reward"]) == 3
+    with pytest.raises(KeyError, match="next.dense_reward.*magic-collect"):
+        demo_transitions(tmp_path / "d", "local/sparse_only", 4, 2, 0.99, 0.1, keys, reward_mode="dense_potential")
+
+
 def test_discounted_sum_stops_at_the_episode_end():
     rewards = torch.ones(2, 4)
     assert discounted_sum(rewards, torch.tensor([4, 2]), 0.5).tolist() == [1.875, 1.5]
@@ -194,6 +244,16 @@ def test_oracle_reward_is_best_at_the_expert_segment():
 ])
 def test_config_errors_name_the_flag(field, value, message):
     cfg = dataclasses.replace(GameConfig(), **{field: value})
+    with pytest.raises(ValueError, match=message):
+        cfg.validate()
+
+
+@pytest.mark.parametrize("reward, join, message", [
+    ("dense", "off", "--env.reward must be one of"), ("dense_potential", "frames", "--successes_join_demos=frames")])
+def test_reward_mode_errors_name_the_flag(reward, join, message):
+    from lerobot_magic.game.config import GameEnvConfig
+
+    cfg = dataclasses.replace(GameConfig(), env=GameEnvConfig(reward=reward), successes_join_demos=join)
     with pytest.raises(ValueError, match=message):
         cfg.validate()
 

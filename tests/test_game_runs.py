@@ -14,6 +14,7 @@ from game_helpers import tiny_game
 from lerobot_magic.game.checkpoint import PRETRAINED, last_checkpoint, load_game_state
 from lerobot_magic.game.loop import Game
 from lerobot_magic.game.players import NonFiniteError
+from lerobot_magic.game.replay import discounted_sum
 from lerobot_magic.game.segment_env import SegmentEnv
 
 
@@ -178,6 +179,35 @@ def test_expert_lookahead_is_undone_and_takeover_is_the_expert():
         assert env.episode_steps[0] == 21
     finally:
         env.close()
+
+
+def test_dense_rewards_follow_maniskills_reward_of_the_state_reached():
+    """The dense R_env modes, online, from the same seed and the expert's same first segment. phi = ManiSkill's
+    normalized dense reward read from the scene. dense_potential: per step success + gamma phi(s') - phi(s), so
+    over a segment sum_k gamma^k r_k = successes + gamma^n phi(s_n) - phi(s_0) (the demo rows' rule); the expert
+    reaches towards the cube, a positive return. normalized_dense: (1 - gamma) phi(s') per step, the same phi."""
+    gamma = 0.99  # the critics' (at 0.9, gamma^16 phi(s_16) would not cover phi(s_0) this early)
+    results, phis = {}, {}
+    for mode in ("dense_potential", "normalized_dense"):
+        env = SegmentEnv("PickCube-v1", horizon=16, seed=5, with_expert=True, reward_mode=mode, gamma=gamma)
+        try:
+            env.reset()
+            phi = lambda: float(env._potentials(None, env.unwrapped.get_info())[0])  # noqa: E731
+            phi_0 = phi()
+            assert phi_0 == pytest.approx(float(env.potential[0])) and 0.0 < phi_0 < 1.0
+            results[mode] = env.run_segment(env.expert_lookahead().actions, takeover=np.array([True]))
+            phis[mode] = (phi_0, phi())
+            assert phi() == pytest.approx(float(env.potential[0]))
+        finally:
+            env.close()
+    shaped, absorbing = results["dense_potential"], results["normalized_dense"]
+    (phi_0, phi_n), n = phis["dense_potential"], int(shaped.num_steps[0])
+    assert n == 16 and not shaped.success[0].any() and phis["normalized_dense"] == pytest.approx((phi_0, phi_n))
+    segment_return = float(discounted_sum(torch.from_numpy(shaped.rewards), torch.tensor([n]), gamma)[0])
+    assert segment_return == pytest.approx(gamma**n * phi_n - phi_0, abs=1e-5) and phi_n > phi_0 and segment_return > 0
+    next_phi = absorbing.rewards[0] / (1 - gamma)  # phi(s_1) ... phi(s_16)
+    assert next_phi[-1] == pytest.approx(phi_n, abs=1e-5)
+    np.testing.assert_allclose(shaped.rewards[0], gamma * next_phi - np.concatenate([[phi_0], next_phi[:-1]]), atol=1e-5)
 
 
 def test_successful_episodes_join_the_demos_frame_by_frame():

@@ -38,6 +38,7 @@ def test_state_demos_load_with_lerobot(state_dataset):
         "observation.environment_state": ("float32", (10,)),
         "action": ("float32", (7,)),
         "next.reward": ("float32", (1,)),
+        "next.dense_reward": ("float32", (1,)),
         "next.done": ("bool", (1,)),
         "next.success": ("bool", (1,)),
         "episode_seed": ("int64", (1,)),
@@ -70,6 +71,11 @@ def test_episode_flags_seeds_and_frames(state_dataset):
     tcp = np.stack(table["observation.tcp_pose"])
     env_state = np.stack(table["observation.environment_state"])
     np.testing.assert_array_equal(reward, success.astype(np.float32))
+    # ManiSkill's normalized dense reward beside the sparse one: 1 exactly where the task succeeds, below it
+    # before; the hand first reaches the cube, so it climbs from the start.
+    dense = np.asarray(table["next.dense_reward"]).reshape(-1)
+    np.testing.assert_allclose(dense[success], 1.0, atol=1e-6)
+    assert (dense[~success] < 1.0).all() and (dense >= 0.0).all()
     for ep, seed in zip(range(2), (0, 1)):
         rows = np.flatnonzero(episode == ep)
         assert done[rows].tolist() == [False] * (len(rows) - 1) + [True]
@@ -77,6 +83,7 @@ def test_episode_flags_seeds_and_frames(state_dataset):
         # Recording stops once success has held for 5 more steps.
         assert success[rows[-6:]].all()
         assert set(seeds[rows]) == {seed}
+        assert dense[rows[:5]].mean() < dense[rows[20:25]].mean() < 1.0  # reaching, then grasped
         # Base frame: the robot base is at world x = -0.615, so the cube (world |x| <= 0.1, z = 0.02
         # on the table) sits ~0.6 m in front of the base, and the TCP starts ~0.18 m up.
         cube0 = env_state[rows[0]]

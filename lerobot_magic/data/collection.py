@@ -29,6 +29,7 @@ import numpy as np
 
 from lerobot_magic.data.recorder import (
     COLLECTION_INFO,
+    NEXT_DENSE_REWARD,
     NEXT_DONE,
     NEXT_REWARD,
     NEXT_SUCCESS,
@@ -178,7 +179,9 @@ def rollout_batch(env, obs, adapter, expert, max_steps: int, hold_steps: int, ke
         action = expert.act(env)
         obs, _, _, _, info = env.step(action)
         success = info["success"].cpu().numpy().astype(bool).reshape(n)
-        steps.append({**observation, ACTION: action.cpu().numpy().astype(np.float32), NEXT_SUCCESS: success})
+        dense = env.unwrapped.compute_normalized_dense_reward(obs=obs, action=action, info=info)
+        steps.append({**observation, ACTION: action.cpu().numpy().astype(np.float32), NEXT_SUCCESS: success,
+                      NEXT_DENSE_REWARD: dense.cpu().numpy().astype(np.float32).reshape(n, 1)})
         success_streak = np.where(success, success_streak + 1, 0)
         finished = active & (success_streak > hold_steps)
         length[finished] = t + 1

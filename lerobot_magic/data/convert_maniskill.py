@@ -508,8 +508,24 @@ def _tree_keys(tree: dict, prefix: str = "") -> set[str]:
     return keys
 
 
+def _tree_length(tree: dict) -> int:
+    leaf = next(iter(tree.values()))
+    return _tree_length(leaf) if isinstance(leaf, dict) else len(leaf)
+
+
+def _dense_reward(base) -> np.ndarray:
+    """ManiSkill's normalized dense reward of the current state (the cube tasks read it from the scene)."""
+    import torch
+
+    action = torch.zeros(base.action_space.shape, device=base.device)
+    return base.compute_normalized_dense_reward(obs=None, action=action, info=base.get_info()).reshape(-1)[:1].cpu().numpy()
+
+
 def _restore_episode(trajectory: Path, env, adapter: ObservationAdapter, ep: _Episode) -> dict[str, np.ndarray]:
-    """Observation arrays (L, ...) for frames 0..L-1, read from the restored env states."""
+    """Observation arrays (L, ...) for frames 0..L-1, read from the restored env states, and each frame's
+    next.dense_reward from the state after it (ManiSkill records L + 1 states; with L, the last repeats)."""
+    from lerobot_magic.data.recorder import NEXT_DENSE_REWARD
+
     where = f"{trajectory}: {ep.traj}"
     base = env.unwrapped
     env.reset(seed=ep.seed, options=ep.reset_options)
@@ -521,6 +537,7 @@ def _restore_episode(trajectory: Path, env, adapter: ObservationAdapter, ep: _Ep
             f"missing {sorted(expected - recorded)}, unexpected {sorted(recorded - expected)}"
         )
     steps: list[dict[str, np.ndarray]] = []
+    potentials: list[np.ndarray] = []
     for t in range(ep.length):
         try:
             base.set_state_dict(_index_tree(ep.env_states, t))
@@ -529,7 +546,15 @@ def _restore_episode(trajectory: Path, env, adapter: ObservationAdapter, ep: _Ep
         obs = base.get_obs()
         _check_recorded_obs(where, ep, t, obs)
         steps.append({k: v[0] for k, v in adapter(obs).items()})
-    return {key: np.stack([s[key] for s in steps]) for key in steps[0]}
+        potentials.append(_dense_reward(base))
+    if _tree_length(ep.env_states) > ep.length:
+        base.set_state_dict(_index_tree(ep.env_states, ep.length))
+        potentials.append(_dense_reward(base))
+    else:
+        potentials.append(potentials[-1])
+    episode = {key: np.stack([s[key] for s in steps]) for key in steps[0]}
+    episode[NEXT_DENSE_REWARD] = np.stack(potentials[1:]).astype(np.float32)
+    return episode
 
 
 def _check_recorded_obs(where: str, ep: _Episode, t: int, obs: dict) -> None:

@@ -28,6 +28,9 @@ ROBOT_TYPE = "panda"
 EPISODE_SEED = "episode_seed"
 COLLECTION_INFO = "meta/magic_collection.json"
 NEXT_REWARD, NEXT_DONE, NEXT_SUCCESS = "next.reward", "next.done", "next.success"
+# ManiSkill's normalized dense reward after the step (in [0, 1], 1 at success), beside the sparse next.reward:
+# the game's dense reward modes read it for the demo rows (game/segment_env.py::REWARD_MODES).
+NEXT_DENSE_REWARD = "next.dense_reward"
 
 
 def dataset_features(
@@ -43,6 +46,7 @@ def dataset_features(
         OBS_TCP_POSE: {"dtype": "float32", "shape": (7,), "names": ["x", "y", "z", "qw", "qx", "qy", "qz"]},
         ACTION: {"dtype": "float32", "shape": (7,), "names": ["x", "y", "z", "roll", "pitch", "yaw", "gripper"]},
         NEXT_REWARD: {"dtype": "float32", "shape": (1,), "names": None},
+        NEXT_DENSE_REWARD: {"dtype": "float32", "shape": (1,), "names": None},
         NEXT_DONE: {"dtype": "bool", "shape": (1,), "names": None},
         NEXT_SUCCESS: {"dtype": "bool", "shape": (1,), "names": None},
         EPISODE_SEED: {"dtype": "int64", "shape": (1,), "names": None},

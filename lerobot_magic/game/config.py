@@ -10,6 +10,7 @@ from lerobot.robots.config import RobotConfig
 from lerobot.teleoperators.config import TeleoperatorConfig
 
 from lerobot_magic.data.shipped import missing_dataset_hint, shipped_dataset
+from lerobot_magic.game.segment_env import REWARD_MODES
 from lerobot_magic.learner.objective import ACTORS  # FQL on Q_shaped, ISFM, or BC on D_E (A9, A10)
 from lerobot_magic.robots.so101.arm import SO101Safety
 from lerobot_magic.teacher.signal import TEACHER_SIGNALS as TEACHERS  # learned, scripted expert (A4), none
@@ -36,7 +37,10 @@ class PolicySource:
 class GameEnvConfig:
     task: str = "PickCube-v1"
     obs_type: str = "state"  # "state" or "rgb"; must match the policy's input features
-    reward: str = "sparse"  # R_env: "sparse" (success) or "normalized_dense" (ManiSkill's shaped reward)
+    # R_env (game/segment_env.py::REWARD_MODES): "sparse" (success), "normalized_dense" (ManiSkill's shaped reward),
+    # "dense_potential" (success + potential-based shaping by it). The demo rows carry the same reward: the dense
+    # modes read the dataset's next.dense_reward, which magic-collect records.
+    reward: str = "sparse"
     num_envs: int = 1  # sub-scenes of one env: 1 on physx_cpu, hundreds on physx_cuda
     num_workers: int = 1  # physx_cpu only: envs in this many worker processes, stepped in parallel
     sim_backend: str = "cpu"  # "cpu" or "gpu"
@@ -166,6 +170,12 @@ class GameConfig:
                                      ("successes_join_demos", self.successes_join_demos, SUCCESS_JOINS)):
             if value not in allowed:
                 raise ValueError(f"--{name} must be one of {allowed}; got {value!r}")
+        if self.env.reward not in REWARD_MODES:
+            raise ValueError(f"--env.reward must be one of {REWARD_MODES}; got {self.env.reward!r}")
+        if self.env.reward != "sparse" and (self.env.robot is not None or self.successes_join_demos == "frames"):
+            raise ValueError(f"--env.reward={self.env.reward} is ManiSkill's dense reward: it needs a ManiSkill task "
+                             f"(got --env.robot={self.env.robot}) and no per-frame joining of online episodes "
+                             f"(got --successes_join_demos={self.successes_join_demos}; use decisions or off)")
         if self.num_demos is not None and self.num_demos < 1:
             raise ValueError(f"--num_demos must be >= 1 or None; got {self.num_demos}")
         if not 0.0 <= self.demo_fraction <= 1.0:

@@ -59,10 +59,10 @@ def load_policy(cfg: GameConfig, checkpoint: Path | None = None):
     return policy, pre, post
 
 
-def make_segment_env(cfg: GameConfig, horizon: int, seeds: list[int] | None, with_expert: bool):
+def make_segment_env(cfg: GameConfig, horizon: int, seeds: list[int] | None, with_expert: bool, gamma: float):
     """One batched SegmentEnv (GPU sub-scenes, or one CPU env), or CPU envs across worker processes."""
     kwargs = dict(task=cfg.env.task, obs_mode=cfg.env.obs_type, num_envs=cfg.env.num_envs,
-                  sim_backend=cfg.env.sim_backend, reward_mode=cfg.env.reward,
+                  sim_backend=cfg.env.sim_backend, reward_mode=cfg.env.reward, gamma=gamma,
                   max_episode_steps=cfg.env.max_episode_steps, horizon=horizon, with_expert=with_expert)
     if cfg.env.num_workers > 1:
         from lerobot_magic.game.vector_env import ProcessSegmentEnv
@@ -110,7 +110,8 @@ class Game:
         self.obs_keys = self.policy.obs_keys
 
         demos = demo_transitions(cfg.dataset_root, cfg.dataset_repo_id, c.horizon, c.time_shift, c.gamma,
-                                 c.position_scale, self.obs_keys, cfg.num_demos, decision_steps=c.n_action_steps)
+                                 c.position_scale, self.obs_keys, cfg.num_demos, decision_steps=c.n_action_steps,
+                                 reward_mode=cfg.env.reward)
         num_demo_rows = len(demos["reward"])
         extra_rows = cfg.query_budget if cfg.query_budget >= 0 else cfg.replay_capacity
         if cfg.successes_join_demos != "off":
@@ -143,7 +144,9 @@ class Game:
                                       cfg.env.max_episode_steps or ARM_EPISODE_STEPS, cfg.env.reset_time_s,
                                       cfg.env.hz, seeds[0] if seeds else cfg.env_seed, cfg.safety)
         self.evaluator = evaluator
-        self.env = env if env is not None else make_segment_env(cfg, c.horizon, self.state["env_seeds"], self.needs_expert)
+        if env is None:
+            env = make_segment_env(cfg, c.horizon, self.state["env_seeds"], self.needs_expert, c.gamma)
+        self.env = env
         # An .rrd cannot be appended to: a resumed run records into its own file.
         self.rerun = RerunLog(cfg.rerun, out, RRD_NAME if resume_from is None
                               else f"game_from_{self.state['env_step']:09d}.rrd")

@@ -26,11 +26,13 @@ import torch
 from torch import Tensor
 
 from lerobot_magic.envs.maniskill import ACTION, OBS_IMAGES_PREFIX, OBS_TCP_POSE
+from lerobot_magic.game.segment_env import dense_step_reward
 from lerobot_magic.learner.critics import segment_return
 from lerobot_magic.learner.objective import segment_outcome
 from lerobot_magic.segments import actions_to_segment, subgoal_of
 
-REWARD, SUCCESS, DONE = "next.reward", "next.success", "next.done"
+from lerobot_magic.data.recorder import NEXT_DENSE_REWARD as DENSE_REWARD
+from lerobot_magic.data.recorder import NEXT_REWARD as REWARD, NEXT_SUCCESS as SUCCESS
 
 
 class SegmentReplay:
@@ -152,7 +154,7 @@ def make_transitions(obs: dict[str, Tensor], actions: Tensor, subgoal: Tensor | 
 
 def demo_transitions(root: str | Path, repo_id: str, horizon: int, time_shift: int, gamma: float,
                      position_scale: float, obs_keys: list[str], num_demos: int | None = None,
-                     decision_steps: int | None = None) -> dict[str, Tensor]:
+                     decision_steps: int | None = None, reward_mode: str = "sparse") -> dict[str, Tensor]:
     """Every frame of a LeRobotDataset of demos as the start of a segment transition.
 
     R_env is the online game's: 1 on the step that reaches success, which ends the episode
@@ -162,7 +164,8 @@ def demo_transitions(root: str | Path, repo_id: str, horizon: int, time_shift: i
     steps). Windows are clamped to the episode as LeRobot pads delta timestamps; an episode that
     ends inside a window without success is truncated (kept failures). `num_demos` keeps the first N
     episodes. Each row plans the demo's H-step window but runs only its first `decision_steps` (default
-    H) before the next decision, as the game runs the Learner's segments.
+    H) before the next decision, as the game runs the Learner's segments. `reward_mode` is the game's
+    (`segment_env.REWARD_MODES`); the dense ones read the dataset's `next.dense_reward`.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot_magic.runtime import video_backend
@@ -182,20 +185,32 @@ def demo_transitions(root: str | Path, repo_id: str, horizon: int, time_shift: i
         missing.append(f"{SUCCESS} (or {REWARD})")
     if missing:
         raise KeyError(f"dataset {str(root)!r} lacks {missing}; it has {sorted(columns)}")
+    if reward_mode != "sparse" and DENSE_REWARD not in columns:
+        raise KeyError(f"--env.reward={reward_mode} gives the demo rows ManiSkill's dense reward, but dataset "
+                       f"{str(root)!r} has no {DENSE_REWARD!r} column: collect it again with magic-collect (which "
+                       f"records it), or play with --env.reward=sparse")
     succeeded = columns[SUCCESS] if SUCCESS in columns else columns[REWARD] > 0
     obs = {k: columns[k] if k.startswith(OBS_IMAGES_PREFIX) else columns[k].float() for k in obs_keys}
     return frame_transitions(obs, columns[ACTION], succeeded, columns["episode_index"], horizon, time_shift,
-                             gamma, position_scale, decision_steps, intervention=False)
+                             gamma, position_scale, decision_steps, intervention=False, reward_mode=reward_mode,
+                             dense_reward=columns[DENSE_REWARD] if reward_mode != "sparse" else None)
 
 
 def frame_transitions(obs: dict[str, Tensor], actions: Tensor, succeeded: Tensor, episode_index: Tensor,
                       horizon: int, time_shift: int, gamma: float, position_scale: float,
-                      decision_steps: int | None = None, intervention: bool = False) -> dict[str, Tensor]:
+                      decision_steps: int | None = None, intervention: bool = False, reward_mode: str = "sparse",
+                      dense_reward: Tensor | None = None) -> dict[str, Tensor]:
     """Every frame of recorded episodes as the start of an expert segment transition (see
     `demo_transitions` for the reward and window rules). Inputs are per frame, episodes contiguous:
     `obs` (n, ...), `actions` (n, 7) executed `pd_ee_pose` targets, `succeeded` (n,) the frame's
-    `next.success`, `episode_index` (n,). The game uses it for its own successful episodes too, so
-    they join D_E exactly as a demo would (`intervention` marks rows the game produced)."""
+    `next.success`, `episode_index` (n,), and for the dense reward modes `dense_reward` (n,) the frame's
+    `next.dense_reward`, phi(s_{t+1}). The game uses it for its own successful episodes too, so
+    they join D_E exactly as a demo would (`intervention` marks rows the game produced).
+
+    Segments end where the sparse rule says (success or the episode's end); the dense modes change only
+    the per-step rewards. phi(s_t) is the previous frame's next.dense_reward; a recording has no reward
+    before its first action, so an episode's first frame takes its own (the first step moves the hand by
+    millimetres, and a constant per state moves no gradient w.r.t. the subgoal)."""
     episode = episode_index.reshape(-1)
     n = len(episode)
     ends = torch.zeros(n, dtype=torch.long)
@@ -211,6 +226,15 @@ def frame_transitions(obs: dict[str, Tensor], actions: Tensor, succeeded: Tensor
     not_run = after_end | (torch.arange(horizon)[None] >= (decision_steps or horizon))  # or after the decision
     rewards = (succeeded[window(0)] & ~not_run).float()  # R_env sparse: 1 on each successful step
     _, num_steps, reaches_success = segment_outcome(rewards, not_run, gamma)  # the objective's own rule
+    if reward_mode != "sparse":
+        if dense_reward is None:
+            raise ValueError(f"reward_mode={reward_mode!r} needs each frame's dense_reward")
+        next_phi = dense_reward.reshape(n).float()
+        first = torch.ones(n, dtype=torch.bool)
+        first[1:] = episode[1:] != episode[:-1]
+        phi = torch.where(first, next_phi, torch.roll(next_phi, 1))
+        dense = dense_step_reward(reward_mode, succeeded[window(0)].float(), phi[window(0)], next_phi[window(0)], gamma)
+        rewards = torch.where(not_run, torch.zeros_like(dense), dense)  # discounted_sum stops at num_steps
     ends_inside = t + num_steps >= ends
     next_index = torch.minimum(t + num_steps, last)
     return make_transitions(

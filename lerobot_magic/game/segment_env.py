@@ -19,7 +19,17 @@ import torch
 from lerobot_magic.envs.maniskill import ObservationAdapter, make_maniskill_env, task_spec
 from lerobot_magic.experts.base import make_expert, sim_backend_name
 
-REWARD_MODES = ("sparse", "normalized_dense")
+# R_env, per step (REWARD_MODES), with phi = ManiSkill's normalized dense reward of the state (in [0, 1], 1 at
+# success; magic-collect records it per frame as next.dense_reward):
+#   sparse           1 on the step that reaches success, which ends the episode.
+#   normalized_dense ManiSkill's dense reward with the success absorbing: (1 - gamma) phi(s') before success and 1
+#                    on the success step, i.e. (1 - gamma) times ManiSkill's reward for holding the success forever
+#                    (1 per step). Values stay in [0, 1] as with sparse, and success beats hovering near it, which
+#                    the raw reward with termination on success would not (it would pay to never finish).
+#   dense_potential  sparse + gamma phi(s') - phi(s), potential-based shaping (Ng et al. 1999): the sparse task's
+#                    optimal policies, and over a segment sparse return + gamma^n phi(s_n) - phi(s_0), so the value
+#                    of a subgoal depends on where its segment ends from the first update.
+REWARD_MODES = ("sparse", "normalized_dense", "dense_potential")
 
 
 @dataclass
@@ -35,10 +45,20 @@ class SegmentResult:
     next_obs: dict[str, np.ndarray]  # observation after the segment (the terminal one for ended envs)
     took_over: np.ndarray  # (N,) bool: the expert executed this segment
     step_obs: dict[str, np.ndarray] | None = None  # (N, H, ...) the observation each executed step acted on
+    potential: np.ndarray | None = None  # (N,) phi of the state after the segment (dense modes)
 
     @property
     def done(self) -> np.ndarray:
         return self.terminated | self.truncated
+
+
+def dense_step_reward(mode: str, success, potential, next_potential, gamma: float):
+    """R_env of one step under a dense mode (REWARD_MODES) from success and phi(s), phi(s'); numpy or torch."""
+    if mode == "dense_potential":
+        return success * 1.0 + gamma * next_potential - potential
+    if mode == "normalized_dense":
+        return success * 1.0 + (1 - success * 1.0) * (1 - gamma) * next_potential
+    raise ValueError(f"not a dense reward mode: {mode!r}")
 
 
 def repeat_last_target(executed: np.ndarray, num_steps: np.ndarray) -> None:
@@ -51,13 +71,15 @@ def repeat_last_target(executed: np.ndarray, num_steps: np.ndarray) -> None:
 class SegmentEnv:
     def __init__(self, task: str, obs_mode: str = "state", num_envs: int = 1, sim_backend: str = "cpu",
                  reward_mode: str = "sparse", max_episode_steps: int | None = None, horizon: int = 16,
-                 seed: int = 0, with_expert: bool = False, seed_stride: int = 1):
+                 seed: int = 0, with_expert: bool = False, seed_stride: int = 1, gamma: float = 0.99):
         if reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode must be one of {REWARD_MODES}; got {reward_mode!r}")
         self.task, self.num_envs, self.horizon = task, num_envs, horizon
+        self.reward_mode, self.gamma = reward_mode, gamma  # gamma: the shaping's discount (the critics' own)
         self.max_episode_steps = max_episode_steps or task_spec(task).max_episode_steps
         self.env = make_maniskill_env(task, obs_mode, num_envs=num_envs, sim_backend=sim_backend_name(sim_backend),
-                                      reward_mode=reward_mode, max_episode_steps=self.max_episode_steps)
+                                      reward_mode="sparse" if reward_mode == "sparse" else "normalized_dense",
+                                      max_episode_steps=self.max_episode_steps)
         self.unwrapped = self.env.unwrapped
         self.adapter = ObservationAdapter(self.env, task, obs_mode)
         self.expert = make_expert(task) if with_expert else None
@@ -68,6 +90,7 @@ class SegmentEnv:
         self.episode_steps = np.zeros(num_envs, dtype=np.int64)
         self.success_once = np.zeros(num_envs, dtype=bool)
         self.obs: dict[str, np.ndarray] = {}
+        self.potential = np.zeros(num_envs, dtype=np.float32)  # phi of the current states (dense modes)
         self.finished_episodes: list[dict] = []  # {seed, success_once, length}, drained by the loop
 
     # ------------------------------------------------------------------ episodes
@@ -80,9 +103,18 @@ class SegmentEnv:
     def next_seeds(self) -> list[int]:
         return [self.next_seed]
 
+    def _potentials(self, raw, info) -> np.ndarray:
+        """(N,) ManiSkill's normalized dense reward of the current states (the cube tasks' reward reads the
+        state through `info` and the scene, not the action)."""
+        action = torch.zeros(self.env.action_space.shape, device=self.unwrapped.device)
+        phi = self.unwrapped.compute_normalized_dense_reward(obs=raw, action=action, info=info)
+        return np.asarray(torch.as_tensor(phi).cpu().numpy(), dtype=np.float32).reshape(self.num_envs)
+
     def reset(self) -> dict[str, np.ndarray]:
         seeds = self._draw_seeds(self.num_envs)
-        raw, _ = self.env.reset(seed=seeds if self.num_envs > 1 else seeds[0])
+        raw, info = self.env.reset(seed=seeds if self.num_envs > 1 else seeds[0])
+        if self.reward_mode != "sparse":
+            self.potential = self._potentials(raw, info)
         self.episode_seeds[:] = seeds
         self.episode_steps[:] = 0
         self.success_once[:] = False
@@ -102,7 +134,9 @@ class SegmentEnv:
             self.reset()
             return
         seeds = self._draw_seeds(len(idx))
-        raw, _ = self.env.reset(seed=seeds, options={"env_idx": torch.as_tensor(idx, device=self.unwrapped.device)})
+        raw, info = self.env.reset(seed=seeds, options={"env_idx": torch.as_tensor(idx, device=self.unwrapped.device)})
+        if self.reward_mode != "sparse":
+            self.potential[idx] = self._potentials(raw, info)[idx]
         fresh = self.adapter(raw)
         for key in self.obs:
             self.obs[key][idx] = fresh[key][idx]
@@ -127,6 +161,7 @@ class SegmentEnv:
         next_obs = None
         step_obs = {key: np.zeros((N, H, *v.shape[1:]), dtype=v.dtype) for key, v in self.obs.items()}
         current = self.obs
+        potential = self.potential.copy()  # phi(s_k), dense modes only
         mask_t = torch.as_tensor(expert_mask, device=device)[:, None]
         for k in range(min(H, max_steps or H)):
             if actions is None:
@@ -140,8 +175,13 @@ class SegmentEnv:
             raw, reward, term, trunc, info = self.env.step(action)
             a = action.cpu().numpy()
             executed[active, k] = a[active]
-            rewards[active, k] = reward.cpu().numpy().reshape(N)[active]
+            reward = reward.cpu().numpy().reshape(N).astype(np.float32)
             step_success = info["success"].cpu().numpy().reshape(N).astype(bool)
+            if self.reward_mode != "sparse":  # ManiSkill's reward is phi(s_{k+1})
+                shaped = dense_step_reward(self.reward_mode, step_success, potential, reward, self.gamma)
+                potential = np.where(active, reward, potential)  # an ended episode keeps its last state's phi
+                reward = shaped
+            rewards[active, k] = reward[active]
             success[active, k] = step_success[active]
             num_steps[active] += 1
             term, trunc = term.cpu().numpy().reshape(N).astype(bool), trunc.cpu().numpy().reshape(N).astype(bool)
@@ -160,7 +200,7 @@ class SegmentEnv:
         repeat_last_target(executed, num_steps)
         return SegmentResult(executed, rewards, success, num_steps, terminated, truncated, next_obs,
                              took_over=expert_mask.copy() if actions is not None else np.ones(N, dtype=bool),
-                             step_obs=step_obs)
+                             step_obs=step_obs, potential=potential)
 
     def run_segment(self, actions: np.ndarray, takeover: np.ndarray | None = None,
                     max_steps: int | None = None) -> SegmentResult:
@@ -176,6 +216,7 @@ class SegmentEnv:
         self.episode_steps += result.num_steps
         self.success_once |= result.success.any(1)
         self.obs = {k: v.copy() for k, v in result.next_obs.items()}
+        self.potential = result.potential.copy()
         self._reset_ended(result.done)
         return result
 

@@ -41,7 +41,8 @@ def _worker(conn, env_kwargs: dict) -> None:
 
 def _concat(results: list[SegmentResult]) -> SegmentResult:
     fields = {name: np.concatenate([getattr(r, name) for r in results])
-              for name in ("actions", "rewards", "success", "num_steps", "terminated", "truncated", "took_over")}
+              for name in ("actions", "rewards", "success", "num_steps", "terminated", "truncated", "took_over",
+                           "potential")}
     next_obs = {k: np.concatenate([r.next_obs[k] for r in results]) for k in results[0].next_obs}
     step_obs = {k: np.concatenate([r.step_obs[k] for r in results]) for k in results[0].step_obs}
     return SegmentResult(next_obs=next_obs, step_obs=step_obs, **fields)
