@@ -6,6 +6,9 @@
     magic-collect --config_path=datasets/peg_state/meta/magic_collect_config.json --output=... # replay a run
     magic-collect ... --resume=true          # continue an interrupted collection of the same plan
     magic-collect --task=StackCube-v1 --evaluate_expert=100 --seed=0   # only measure the expert
+    magic-collect --task=libero_object/0 --num_demos=50 --variant=noisy_high --output=... --repo_id=...
+        # LIBERO-Object task 0 in LeRobot's libero env: the scripted stand-in for LIBERO's human demos
+        # (data/collect_libero.py), init states 0, 1, ...; --obs=rgb also records both 128x128 cameras
 
 CPU sim (physx_cpu) runs one env per process, so --workers parallelises over processes; GPU sim
 (--sim_backend=gpu) batches --num_envs envs in one process. Flags follow LeRobot's draccus
@@ -23,6 +26,17 @@ from lerobot_magic.envs.maniskill import TASKS
 from lerobot_magic.scripts.cli import parse_config, save_config
 
 CONFIG_NAME = "magic_collect_config.json"
+LIBERO_OBJECT = "libero_object/"  # --task=libero_object/<task id>: LeRobot's libero env, not ManiSkill
+
+
+def libero_task_id(task: str) -> int | None:
+    """The libero_object task id of --task=libero_object/<i>, None for a ManiSkill task."""
+    if not task.startswith(LIBERO_OBJECT):
+        return None
+    try:
+        return int(task[len(LIBERO_OBJECT):])
+    except ValueError as err:
+        raise ValueError(f"--task={task}: LIBERO-Object tasks are {LIBERO_OBJECT}<task id 0-9>") from err
 
 
 @dataclass
@@ -49,7 +63,14 @@ class CollectConfig:
     def validate(self) -> None:
         from lerobot_magic.experts.variants import VARIANTS
 
-        for name, value, allowed in (("task", self.task, sorted(TASKS)), ("obs", self.obs, ["state", "rgb"]),
+        tasks = sorted(TASKS) + [f"{LIBERO_OBJECT}<0-9>"]
+        if libero_task_id(self.task) is not None:
+            if self.sim_backend != "cpu" or self.workers != 1 or self.num_envs != 1 or self.resume or self.evaluate_expert:
+                raise ValueError(f"--task={self.task} records in one LIBERO env (MuJoCo): no --sim_backend=gpu, "
+                                 "--workers, --num_envs, --resume or --evaluate_expert "
+                                 "(benchmarks/libero_expert_success.py measures the expert)")
+            tasks = [self.task]
+        for name, value, allowed in (("task", self.task, tasks), ("obs", self.obs, ["state", "rgb"]),
                                      ("sim_backend", self.sim_backend, ["cpu", "gpu"]),
                                      ("variant", self.variant, sorted(VARIANTS))):
             if value not in allowed:
@@ -73,6 +94,16 @@ def main(argv: list[str] | None = None) -> None:
     from lerobot_magic.data.collection import CollectionPlan, collect_demos
 
     try:
+        if libero_task_id(cfg.task) is not None:
+            from lerobot_magic.data.collect_libero import collect_libero_object
+
+            summary = collect_libero_object(libero_task_id(cfg.task), cfg.num_demos, cfg.output, cfg.repo_id,
+                                            cfg.variant, cfg.variant_seed, render=cfg.obs == "rgb",
+                                            progress=cfg.progress, hold_steps=cfg.hold_steps,
+                                            max_attempts=cfg.max_attempts)
+            save_config(cfg, Path(cfg.output) / "meta" / CONFIG_NAME)
+            print(json.dumps(summary))
+            return
         plan = CollectionPlan(
             task=cfg.task,
             num_demos=cfg.num_demos,
