@@ -14,7 +14,14 @@ held-out *clean* expert demos (seeds from 100000) against the four structured ne
                     Teacher's direction field models the true expert better)
 
 Every figure is the mean over `--train_seeds` training seeds, with the spread. Writes
-`teacher_quality.json` and `teacher_quality.png` to `--output_dir`.
+`<name>.json` and `<name>.png` to `--output_dir`.
+
+LIBERO-Object (issue 12): `--task=libero_object/<i>` takes the scripted stand-ins recorded by
+`magic-collect --task=libero_object/<i> --num_demos=50 --variant=<v> --output=<work_dir>/task<i>_<v>` (collected
+here when missing). LIBERO has 50 init states per task: a Teacher trains on the first `--num_demos` episodes of
+a variant's dataset and is scored on the last `--test_demos` episodes of the clean one (held-out init states).
+Segments come from `magic.tcp_pose` / `magic.ee_target`; the observation is the gripper's two qpos, the TCP and
+the privileged object / basket state, in the representation of lerobot_magic/observation.py.
 """
 
 from __future__ import annotations
@@ -32,10 +39,21 @@ from lerobot_magic.scripts.cli import parse_config, save_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 TEST_SEED = 100_000
+LIBERO_INIT_STATES = 50  # per libero_object task
+# observation.environment_state of a LIBERO-Object dataset (data/collect_libero.py): the object's pose, the basket.
+LIBERO_LAYOUT = [("obj_pose", "pose"), ("basket_pos", "position")]
+LIBERO_STATE_COLUMNS = [6, 7]  # the gripper's qpos: the TCP pose enters through tcp_pose, without axis-angle flips
 
 
-def load_episodes(root: Path, repo_id: str) -> list[dict[str, np.ndarray]]:
-    """Per episode: state (T, 18), tcp_pose (T, 7), env_state (T, D), action (T, 7)."""
+def libero_task(task: str) -> int | None:
+    from lerobot_magic.scripts.collect import libero_task_id
+
+    return libero_task_id(task)
+
+
+def load_episodes(root: Path, repo_id: str, libero: bool = False) -> list[dict[str, np.ndarray]]:
+    """Per episode: state (T, S), tcp_pose (T, 7), env_state (T, D), action (T, 7) as pd_ee_pose targets
+    (LIBERO: MAGIC's `magic.tcp_pose` / `magic.ee_target` beside LeRobot's delta actions)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot_magic.runtime import video_backend
 
@@ -43,9 +61,9 @@ def load_episodes(root: Path, repo_id: str) -> list[dict[str, np.ndarray]]:
     episode = np.asarray(table["episode_index"]).reshape(-1)
     columns = {
         "state": np.stack(table["observation.state"]),
-        "tcp_pose": np.stack(table["observation.tcp_pose"]),
+        "tcp_pose": np.stack(table["magic.tcp_pose" if libero else "observation.tcp_pose"]),
         "env_state": np.stack(table["observation.environment_state"]),
-        "action": np.stack(table["action"]),
+        "action": np.stack(table["magic.ee_target" if libero else "action"]),
     }
     return [{k: v[episode == e] for k, v in columns.items()} for e in np.unique(episode)]
 
@@ -54,17 +72,20 @@ class SegmentSampler:
     """(teacher obs, tau, tau_shifted) batches from whole episodes held in memory. Actions past an
     episode's end repeat its last action, as LeRobot pads delta-indexed frames."""
 
-    def __init__(self, episodes, horizon: int, time_shift: int, position_scale: float, obs_stats=None):
+    def __init__(self, episodes, horizon: int, time_shift: int, position_scale: float, obs_stats=None,
+                 layout: list | None = None, state_columns: list[int] | None = None):
         from lerobot_magic.envs.maniskill import TASKS
         from lerobot_magic.observation import observation_features
 
+        layout = list(TASKS["PickCube-v1"].env_state) if layout is None else layout
+        state_columns = list(range(9)) if state_columns is None else state_columns  # qpos: the policy's default
         self.horizon, self.time_shift, self.scale = horizon, time_shift, position_scale
         span = time_shift + horizon
         state, env, tcp, actions = [], [], [], []
         for ep in episodes:
             T = len(ep["action"])
             index = np.minimum(np.arange(T)[:, None] + np.arange(span)[None], T - 1)  # (T, span)
-            state.append(ep["state"][:, :9])  # qpos: the policy's default state_columns
+            state.append(ep["state"][:, state_columns])
             env.append(ep["env_state"])
             tcp.append(ep["tcp_pose"])
             actions.append(ep["action"][index])
@@ -75,7 +96,7 @@ class SegmentSampler:
         mean, std, centre = self.stats
         # Same representation as MagicPolicy.observation_features (lerobot_magic/observation.py).
         self.obs = observation_features((raw - mean) / std, self.tcp, torch.as_tensor(np.concatenate(env)),
-                                        list(TASKS["PickCube-v1"].env_state), centre, position_scale)
+                                        layout, centre, position_scale)
         self.actions = torch.as_tensor(np.concatenate(actions), dtype=torch.float32)
 
     def __len__(self) -> int:
@@ -145,7 +166,11 @@ def ensure_dataset(task: str, variant: str, num_demos: int, seed: int, root: Pat
                    hold_steps: int = 5) -> Path:
     from lerobot_magic.data.collection import CollectionPlan, collect_demos
 
-    if not root.exists():
+    if not root.exists() and libero_task(task) is not None:
+        from lerobot_magic.data.collect_libero import collect_libero_object
+
+        collect_libero_object(libero_task(task), num_demos, root, f"local/libero_{root.name}", variant, progress=progress)
+    elif not root.exists():
         plan = CollectionPlan(task, num_demos, "state", f"local/{root.name}", seed=seed, variant=variant,
                               hold_steps=hold_steps, max_attempts=6 * num_demos + 10)
         collect_demos(plan, root, resume=True, progress=progress)
@@ -186,6 +211,7 @@ class TeacherQualityConfig:
     train_seeds: int = 3
     work_dir: Path = REPO_ROOT / "outputs" / "teacher_quality"
     output_dir: Path | None = None  # default: the work dir
+    name: str = "teacher_quality"  # <output_dir>/<name>.json and .png
     progress: bool = True
 
 
@@ -202,23 +228,38 @@ def main() -> None:
     work = Path(args.work_dir)
     out_dir = Path(args.output_dir or work)
     out_dir.mkdir(parents=True, exist_ok=True)
-    slug = args.task.split("-")[0].lower()
     config = MagicConfig()
-    test_root = ensure_dataset(args.task, "clean", args.test_demos, TEST_SEED, work / f"{slug}_test_clean",
-                               args.progress)
-    test_episodes = load_episodes(test_root, f"local/{test_root.name}")
+    libero = libero_task(args.task) is not None
+    if libero:  # LIBERO-Object: 50 init states; train on the first, score on the clean demos of the last
+        if args.num_demos + args.test_demos > LIBERO_INIT_STATES:
+            raise SystemExit(f"--num_demos + --test_demos must be <= {LIBERO_INIT_STATES} (LIBERO's init states)")
+        slug = f"task{libero_task(args.task)}"
+        test_root = ensure_dataset(args.task, "clean", LIBERO_INIT_STATES, 0, work / f"{slug}_clean", args.progress)
+        test_episodes = load_episodes(test_root, f"local/libero_{test_root.name}", libero=True)[-args.test_demos:]
+        sampler = dict(layout=LIBERO_LAYOUT, state_columns=LIBERO_STATE_COLUMNS)
+    else:
+        slug = args.task.split("-")[0].lower()
+        test_root = ensure_dataset(args.task, "clean", args.test_demos, TEST_SEED, work / f"{slug}_test_clean",
+                                   args.progress)
+        test_episodes = load_episodes(test_root, f"local/{test_root.name}")
+        sampler = {}
     results = {"task": args.task, "num_demos": args.num_demos, "test_demos": args.test_demos, "steps": args.steps,
                "batch_size": args.batch_size, "train_seeds": args.train_seeds, "variants": {}}
     started = time.time()
     for variant in args.variants:
         # Training demos end at the first success for every variant: a noisy arm never comes to rest, so
         # "success held 5 more steps" would keep only the luckiest noisy demos (16 % of seeds, measured).
-        root = ensure_dataset(args.task, variant, args.num_demos, 0, work / f"{slug}_{variant}", args.progress,
-                              hold_steps=0)
-        train = SegmentSampler(load_episodes(root, f"local/{root.name}"), config.horizon, config.time_shift,
-                               config.position_scale)
+        if libero:
+            root = ensure_dataset(args.task, variant, LIBERO_INIT_STATES, 0, work / f"{slug}_{variant}", args.progress)
+            episodes = load_episodes(root, f"local/libero_{root.name}", libero=True)[:args.num_demos]
+        else:
+            root = ensure_dataset(args.task, variant, args.num_demos, 0, work / f"{slug}_{variant}", args.progress,
+                                  hold_steps=0)
+            episodes = load_episodes(root, f"local/{root.name}")
+        train = SegmentSampler(episodes, config.horizon, config.time_shift, config.position_scale, **sampler)
         # Held-out data is normalised with the training set's statistics, as a deployed policy would be.
-        test = SegmentSampler(test_episodes, config.horizon, config.time_shift, config.position_scale, train.stats)
+        test = SegmentSampler(test_episodes, config.horizon, config.time_shift, config.position_scale, train.stats,
+                              **sampler)
         runs = []
         for seed in tqdm(range(args.train_seeds), desc=f"teacher on {variant}", disable=not args.progress):
             teacher = train_teacher(train, train.obs.shape[-1], args.steps, args.batch_size, seed)
@@ -233,9 +274,9 @@ def main() -> None:
         print(variant, json.dumps(summary), flush=True)
     results["seconds"] = time.time() - started
     results["command"] = " ".join([Path(sys.executable).name, *sys.argv])
-    (out_dir / "teacher_quality.json").write_text(json.dumps(results, indent=2))
-    plot(results, out_dir / "teacher_quality.png")
-    print(f"wrote {out_dir / 'teacher_quality.json'} and teacher_quality.png")
+    (out_dir / f"{args.name}.json").write_text(json.dumps(results, indent=2))
+    plot(results, out_dir / f"{args.name}.png")
+    print(f"wrote {out_dir / args.name}.json and .png")
 
 
 if __name__ == "__main__":
