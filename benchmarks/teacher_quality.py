@@ -36,6 +36,7 @@ import numpy as np
 import torch
 
 from lerobot_magic.scripts.cli import parse_config, save_config
+from lerobot_magic.scripts.collect import libero_task_id
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 TEST_SEED = 100_000
@@ -43,12 +44,6 @@ LIBERO_INIT_STATES = 50  # per libero_object task
 # observation.environment_state of a LIBERO-Object dataset (data/collect_libero.py): the object's pose, the basket.
 LIBERO_LAYOUT = [("obj_pose", "pose"), ("basket_pos", "position")]
 LIBERO_STATE_COLUMNS = [6, 7]  # the gripper's qpos: the TCP pose enters through tcp_pose, without axis-angle flips
-
-
-def libero_task(task: str) -> int | None:
-    from lerobot_magic.scripts.collect import libero_task_id
-
-    return libero_task_id(task)
 
 
 def load_episodes(root: Path, repo_id: str, libero: bool = False) -> list[dict[str, np.ndarray]]:
@@ -166,10 +161,10 @@ def ensure_dataset(task: str, variant: str, num_demos: int, seed: int, root: Pat
                    hold_steps: int = 5) -> Path:
     from lerobot_magic.data.collection import CollectionPlan, collect_demos
 
-    if not root.exists() and libero_task(task) is not None:
+    if not root.exists() and libero_task_id(task) is not None:
         from lerobot_magic.data.collect_libero import collect_libero_object
 
-        collect_libero_object(libero_task(task), num_demos, root, f"local/libero_{root.name}", variant, progress=progress)
+        collect_libero_object(libero_task_id(task), num_demos, root, f"local/libero_{root.name}", variant, progress=progress)
     elif not root.exists():
         plan = CollectionPlan(task, num_demos, "state", f"local/{root.name}", seed=seed, variant=variant,
                               hold_steps=hold_steps, max_attempts=6 * num_demos + 10)
@@ -229,11 +224,11 @@ def main() -> None:
     out_dir = Path(args.output_dir or work)
     out_dir.mkdir(parents=True, exist_ok=True)
     config = MagicConfig()
-    libero = libero_task(args.task) is not None
+    libero = libero_task_id(args.task) is not None
     if libero:  # LIBERO-Object: 50 init states; train on the first, score on the clean demos of the last
         if args.num_demos + args.test_demos > LIBERO_INIT_STATES:
             raise SystemExit(f"--num_demos + --test_demos must be <= {LIBERO_INIT_STATES} (LIBERO's init states)")
-        slug = f"task{libero_task(args.task)}"
+        slug = f"task{libero_task_id(args.task)}"
         test_root = ensure_dataset(args.task, "clean", LIBERO_INIT_STATES, 0, work / f"{slug}_clean", args.progress)
         test_episodes = load_episodes(test_root, f"local/libero_{test_root.name}", libero=True)[-args.test_demos:]
         sampler = dict(layout=LIBERO_LAYOUT, state_columns=LIBERO_STATE_COLUMNS)

@@ -43,10 +43,7 @@ until the init states wrap around), so an episode is reproduced by (init state, 
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import shutil
 import time
 from pathlib import Path
 
@@ -55,7 +52,7 @@ from scipy.spatial.transform import Rotation
 
 from lerobot_magic.data.convert_libero import (ACTION_NAMES, EE_TARGET, IMAGE_KEYS, LIBERO_FPS, STATE_NAMES, TCP_POSE,
                                                ee_columns)
-from lerobot_magic.data.recorder import COLLECTION_INFO, NEXT_DONE, NEXT_REWARD, NEXT_SUCCESS
+from lerobot_magic.data.recorder import NEXT_DONE, NEXT_REWARD, NEXT_SUCCESS, DemoRecorder
 from lerobot_magic.experts.variants import TeacherVariant, teacher_variant
 
 SUITE = "libero_object"
@@ -232,8 +229,6 @@ def collect_libero_object(task_id: int, num_demos: int, root: str | Path, repo_i
     renamed into place; nothing is left at `root` on failure, including too few kept episodes within
     `max_attempts` (default: one pass over the task's init states for the clean expert, which is deterministic,
     else 2 * num_demos + 10, wrapping around the init states with fresh noise). Returns a summary."""
-    from datasets.utils.logging import disable_progress_bar
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from tqdm.auto import tqdm
 
     from lerobot_magic.experts.libero_object import LiberoObjectExpert, make_libero_object_env
@@ -255,8 +250,6 @@ def collect_libero_object(task_id: int, num_demos: int, root: str | Path, repo_i
     repo_id = repo_id or f"local/{root.name}"
     started = time.time()
     env = make_libero_object_env(task_id, render=render, size=image_size)
-    staging = root.parent / f".{root.name}.collecting-{os.getpid()}-{time.time_ns()}"
-    dataset = None
     bar = tqdm(total=num_demos, desc=f"libero_object[{task_id}] {variant.name}", unit="demo", disable=not progress)
     try:
         env._ensure_env()  # LiberoEnv builds the scene lazily (at once when rendering is off): time it here
@@ -264,86 +257,67 @@ def collect_libero_object(task_id: int, num_demos: int, root: str | Path, repo_i
         if max_attempts is None:
             max_attempts = num_init if variant.is_clean else 2 * num_demos + 10
         teacher = LiberoVariantTeacher(LiberoObjectExpert(), variant, variant_seed, max_steps)
-        disable_progress_bar()  # one "Map" bar per saved episode would drown the collection bar
-        root.parent.mkdir(parents=True, exist_ok=True)
-        dataset = LeRobotDataset.create(repo_id=repo_id, fps=LIBERO_FPS, features=_features(render, image_size),
-                                        root=staging, robot_type="panda", use_videos=False)
-        built = time.time()
-        attempts, kept, frames = [], [], 0
-        while len(kept) < num_demos and len(attempts) < max_attempts:
-            k = len(attempts)
-            t0 = time.time()
-            ep = run_episode(env, teacher, k % num_init, k, max_steps, hold_steps, render)
-            attempts.append({"attempt": k, "init_state": k % num_init, "success": ep["success"],
-                             "frames": len(ep[ACTION]), "seconds": round(time.time() - t0, 2)})
-            if not (ep["success"] or variant.keep_failed):
+        recorder = DemoRecorder(root, repo_id, _features(render, image_size), env.task_description, fps=LIBERO_FPS)
+        with recorder:
+            built = time.time()
+            attempts, kept, frames = [], [], 0
+            while len(kept) < num_demos and len(attempts) < max_attempts:
+                k = len(attempts)
+                t0 = time.time()
+                ep = run_episode(env, teacher, k % num_init, k, max_steps, hold_steps, render)
+                attempts.append({"attempt": k, "init_state": k % num_init, "success": ep["success"],
+                                 "frames": len(ep[ACTION]), "seconds": round(time.time() - t0, 2)})
+                if not (ep["success"] or variant.keep_failed):
+                    bar.set_postfix(success=f"{sum(a['success'] for a in attempts)}/{len(attempts)}")
+                    continue
+                tcp_pose, ee_target = ee_columns(ep[OBS_STATE][:, :6], ep[ACTION][:, 6])  # as convert_libero does
+                T = len(ep[ACTION])
+                done = np.zeros((T, 1), dtype=bool)
+                done[-1] = True
+                success = ep[NEXT_SUCCESS].reshape(T, 1)
+                recorder.add_episode({**{k: v for k, v in ep.items() if k != "success"}, TCP_POSE: tcp_pose,
+                                      EE_TARGET: ee_target, NEXT_REWARD: success.astype(np.float32),
+                                      NEXT_SUCCESS: success, NEXT_DONE: done})
+                kept.append({"episode_index": len(kept), **attempts[-1]})
+                frames += T
+                bar.update(1)
                 bar.set_postfix(success=f"{sum(a['success'] for a in attempts)}/{len(attempts)}")
-                continue
-            cameras = CAMERAS.values() if render else ()
-            tcp_pose, ee_target = ee_columns(ep[OBS_STATE][:, :6], ep[ACTION][:, 6])  # as convert_libero does
-            T = len(ep[ACTION])
-            done = np.zeros(T, dtype=bool)
-            done[-1] = True
-            for t in range(T):
-                frame = {key: ep[key][t] for key in (OBS_STATE, OBS_ENV_STATE, ACTION, *cameras)}
-                frame.update({TCP_POSE: tcp_pose[t], EE_TARGET: ee_target[t],
-                              NEXT_REWARD: np.array([float(ep[NEXT_SUCCESS][t])], dtype=np.float32),
-                              NEXT_SUCCESS: np.array([bool(ep[NEXT_SUCCESS][t])]), NEXT_DONE: np.array([done[t]]),
-                              "task": env.task_description})
-                dataset.add_frame(frame)
-            dataset.save_episode()
-            kept.append({"episode_index": len(kept), **attempts[-1]})
-            frames += T
-            bar.update(1)
-            bar.set_postfix(success=f"{sum(a['success'] for a in attempts)}/{len(attempts)}")
-        if len(kept) < num_demos:
-            raise RuntimeError(f"only {len(kept)}/{num_demos} demos kept after {len(attempts)} attempts (max_attempts "
-                               f"{max_attempts}) on libero_object task {task_id} with variant {variant.name!r}; "
-                               "nothing was written. Raise max_attempts or use a variant that keeps failed episodes.")
-        dataset.finalize()
-        seconds = time.time() - started
-        successes = sum(a["success"] for a in attempts)
-        info = {
-            "demonstrator": "scripted",
-            "stand_in_for": "LIBERO human teleoperation demos",
-            "label": STAND_IN,
-            "suite": SUITE, "task_id": task_id, "task": env.task, "task_description": env.task_description,
-            "expert": teacher.name,
-            "variant": variant.to_dict(), "variant_seed": variant_seed,
-            "noise_seed": "numpy default_rng(variant_seed * 1_000_003 + attempt); attempt == init_state until the "
-                          "init states wrap around",
-            "env": "lerobot.envs.libero.LiberoEnv (hf-libero, robosuite 1.4), OSC_POSE relative, 20 Hz, hard resets, "
-                   f"{'rendered' if render else 'no rendering'}",
-            "action": "executed OSC_POSE delta command in [-1, 1]: xyz * 0.05 m, axis-angle * 0.5 rad (world frame), "
-                      "gripper -1 open / +1 close",
-            "observation.environment_state": "privileged: object position (3), object quaternion wxyz w>=0 (4), "
-                                             "basket contain-region position (3), world frame; not in LiberoEnv's obs",
-            "max_steps": max_steps, "hold_steps": hold_steps, "max_attempts": max_attempts,
-            "num_init_states": num_init,
-            "init_states": [e["init_state"] for e in kept],
-            "attempts": len(attempts), "successes": successes, "success_rate": successes / len(attempts),
-            "episodes": kept,
-            "skipped": [a for a in attempts if not (a["success"] or variant.keep_failed)],
-        }
-        (staging / COLLECTION_INFO).write_text(json.dumps(info, indent=4))
-        if root.exists():
-            raise FileExistsError(f"Output dataset root {str(root)!r} appeared while collecting")
-        os.replace(staging, root)
+            if len(kept) < num_demos:
+                raise RuntimeError(f"only {len(kept)}/{num_demos} demos kept after {len(attempts)} attempts "
+                                   f"(max_attempts {max_attempts}) on libero_object task {task_id} with variant "
+                                   f"{variant.name!r}; nothing was written. Raise max_attempts or use a variant that "
+                                   "keeps failed episodes.")
+            successes = sum(a["success"] for a in attempts)
+            recorder.extra_info.update({
+                "demonstrator": "scripted",
+                "stand_in_for": "LIBERO human teleoperation demos",
+                "label": STAND_IN,
+                "suite": SUITE, "task_id": task_id, "task": env.task, "task_description": env.task_description,
+                "expert": teacher.name,
+                "variant": variant.to_dict(), "variant_seed": variant_seed,
+                "noise_seed": "numpy default_rng(variant_seed * 1_000_003 + attempt); attempt == init_state until "
+                              "the init states wrap around",
+                "env": "lerobot.envs.libero.LiberoEnv (hf-libero, robosuite 1.4), OSC_POSE relative, 20 Hz, hard "
+                       f"resets, {'rendered' if render else 'no rendering'}",
+                "action": "executed OSC_POSE delta command in [-1, 1]: xyz * 0.05 m, axis-angle * 0.5 rad (world "
+                          "frame), gripper -1 open / +1 close",
+                "observation.environment_state": "privileged: object position (3), object quaternion wxyz w>=0 (4), "
+                                                 "basket contain-region position (3), world frame; not in LiberoEnv's obs",
+                "max_steps": max_steps, "hold_steps": hold_steps, "max_attempts": max_attempts,
+                "num_init_states": num_init,
+                "init_states": [e["init_state"] for e in kept],
+                "attempts": len(attempts), "successes": successes, "success_rate": successes / len(attempts),
+                "episodes": kept,
+                "skipped": [a for a in attempts if not (a["success"] or variant.keep_failed)],
+            })
         rollout_seconds = sum(a["seconds"] for a in attempts)
         return {"root": str(root), "repo_id": repo_id, "task_id": task_id, "task": env.task_description,
                 "variant": variant.name, "variant_seed": variant_seed, "episodes": len(kept),
                 "successful_episodes": int(sum(e["success"] for e in kept)), "attempts": len(attempts),
                 "success_rate": successes / len(attempts), "frames": frames,
-                "init_states": info["init_states"], "seconds": round(seconds, 1),
+                "init_states": recorder.extra_info["init_states"], "seconds": round(time.time() - started, 1),
                 "build_seconds": round(built - started, 1),
                 "seconds_per_episode": round(rollout_seconds / len(attempts), 2)}
     finally:
         bar.close()
         env.close()
-        if staging.exists():
-            if dataset is not None:
-                try:  # close open parquet writers before deleting their files
-                    dataset.finalize()
-                except Exception:
-                    pass
-            shutil.rmtree(staging, ignore_errors=True)

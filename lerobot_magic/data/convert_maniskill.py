@@ -51,6 +51,7 @@ from lerobot_magic.envs.maniskill import (
     ObservationAdapter,
     ensure_vulkan_icd,
     make_maniskill_env,
+    state_dense_reward,
     task_spec,
 )
 
@@ -514,11 +515,7 @@ def _tree_length(tree: dict) -> int:
 
 
 def _dense_reward(base) -> np.ndarray:
-    """ManiSkill's normalized dense reward of the current state (the cube tasks read it from the scene)."""
-    import torch
-
-    action = torch.zeros(base.action_space.shape, device=base.device)
-    return base.compute_normalized_dense_reward(obs=None, action=action, info=base.get_info()).reshape(-1)[:1].cpu().numpy()
+    return state_dense_reward(base, base.get_info())[:1].cpu().numpy()
 
 
 def _restore_episode(trajectory: Path, env, adapter: ObservationAdapter, ep: _Episode) -> dict[str, np.ndarray]:

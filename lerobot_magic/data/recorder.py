@@ -97,8 +97,12 @@ class DemoRecorder:
         self.fps = fps
         self.robot_type = robot_type
         self.extra_info = dict(extra_info or {})
-        # pd_ee_pose targets are recorded with the roll on [0, 2 pi) (segments.canonical_euler); say so
-        self.ee_pose_actions = tuple(features.get(ACTION, {}).get("shape", ())) == (ACTION_DIM,)
+        # pd_ee_pose targets are recorded with the roll on [0, 2 pi) (segments.canonical_euler); say so. Other
+        # 7-D actions (LIBERO's OSC deltas, named dx ... drz) are written as they come.
+        action = features.get(ACTION, {})
+        names = action.get("names")
+        self.ee_pose_actions = tuple(action.get("shape", ())) == (ACTION_DIM,) and (
+            names is None or list(names)[3:6] == ["roll", "pitch", "yaw"])
         if self.ee_pose_actions:
             self.extra_info.setdefault("action_roll_range", [ROLL_LOW, ROLL_LOW + 2 * float(np.pi)])
         self._tmp_root = self.root.parent / f".{self.root.name}.tmp-{os.getpid()}-{time.time_ns()}"
@@ -121,8 +125,9 @@ class DemoRecorder:
         )
         return self
 
-    def add_episode(self, frames: dict[str, np.ndarray], seed: int) -> None:
-        """One episode: every declared feature except `episode_seed` as an array with a leading time axis."""
+    def add_episode(self, frames: dict[str, np.ndarray], seed: int | None = None) -> None:
+        """One episode: every declared feature except `episode_seed` as an array with a leading time axis;
+        `seed` fills `episode_seed` where the features declare it."""
         missing = set(self.features) - set(frames) - {EPISODE_SEED}
         if missing:
             raise KeyError(f"episode lacks features {sorted(missing)}")
@@ -132,7 +137,8 @@ class DemoRecorder:
             frames = {**frames, ACTION: canonical_euler(torch.as_tensor(np.asarray(frames[ACTION], dtype=np.float32))).numpy()}
         for t in range(length):
             frame = {key: np.asarray(frames[key][t], dtype=_numpy_dtype(spec)) for key, spec in self.features.items() if key != EPISODE_SEED}
-            frame[EPISODE_SEED] = np.array([seed], dtype=np.int64)
+            if EPISODE_SEED in self.features:
+                frame[EPISODE_SEED] = np.array([seed], dtype=np.int64)
             frame["task"] = self.task_description
             self.dataset.add_frame(frame)
         self.dataset.save_episode()

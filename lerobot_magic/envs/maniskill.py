@@ -145,6 +145,15 @@ def ensure_vulkan_icd() -> None:
             return
 
 
+def state_dense_reward(base, info: dict, obs=None):
+    """ManiSkill's normalized dense reward of `base`'s current states (N,), torch: the cube tasks compute it from
+    `info` and the scene, not the action, so a zero action stands in (game/segment_env.py::REWARD_MODES)."""
+    import torch
+
+    action = torch.zeros(base.action_space.shape, device=base.device)
+    return torch.as_tensor(base.compute_normalized_dense_reward(obs=obs, action=action, info=info)).reshape(-1)
+
+
 def make_maniskill_env(
     task: str,
     obs_mode: str = "state",

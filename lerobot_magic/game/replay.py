@@ -25,14 +25,13 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from lerobot_magic.data.recorder import NEXT_DENSE_REWARD as DENSE_REWARD
+from lerobot_magic.data.recorder import NEXT_REWARD as REWARD, NEXT_SUCCESS as SUCCESS
 from lerobot_magic.envs.maniskill import ACTION, OBS_IMAGES_PREFIX, OBS_TCP_POSE
 from lerobot_magic.game.segment_env import dense_step_reward
 from lerobot_magic.learner.critics import segment_return
 from lerobot_magic.learner.objective import segment_outcome
 from lerobot_magic.segments import actions_to_segment, subgoal_of
-
-from lerobot_magic.data.recorder import NEXT_DENSE_REWARD as DENSE_REWARD
-from lerobot_magic.data.recorder import NEXT_REWARD as REWARD, NEXT_SUCCESS as SUCCESS
 
 
 class SegmentReplay:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from lerobot_magic.envs.maniskill import ObservationAdapter, make_maniskill_env, task_spec
+from lerobot_magic.envs.maniskill import ObservationAdapter, make_maniskill_env, state_dense_reward, task_spec
 from lerobot_magic.experts.base import make_expert, sim_backend_name
 
 # R_env, per step (REWARD_MODES), with phi = ManiSkill's normalized dense reward of the state (in [0, 1], 1 at
@@ -104,11 +104,8 @@ class SegmentEnv:
         return [self.next_seed]
 
     def _potentials(self, raw, info) -> np.ndarray:
-        """(N,) ManiSkill's normalized dense reward of the current states (the cube tasks' reward reads the
-        state through `info` and the scene, not the action)."""
-        action = torch.zeros(self.env.action_space.shape, device=self.unwrapped.device)
-        phi = self.unwrapped.compute_normalized_dense_reward(obs=raw, action=action, info=info)
-        return np.asarray(torch.as_tensor(phi).cpu().numpy(), dtype=np.float32).reshape(self.num_envs)
+        """(N,) phi: ManiSkill's normalized dense reward of the current states."""
+        return state_dense_reward(self.unwrapped, info, raw).cpu().numpy().astype(np.float32)
 
     def reset(self) -> dict[str, np.ndarray]:
         seeds = self._draw_seeds(self.num_envs)

@@ -91,8 +91,6 @@ def main(argv: list[str] | None = None) -> None:
         return
     if not cfg.output or not cfg.repo_id:
         raise SystemExit("magic-collect: --output and --repo_id are required when recording")
-    from lerobot_magic.data.collection import CollectionPlan, collect_demos
-
     try:
         if libero_task_id(cfg.task) is not None:
             from lerobot_magic.data.collect_libero import collect_libero_object
@@ -101,29 +99,33 @@ def main(argv: list[str] | None = None) -> None:
                                             cfg.variant, cfg.variant_seed, render=cfg.obs == "rgb",
                                             progress=cfg.progress, hold_steps=cfg.hold_steps,
                                             max_attempts=cfg.max_attempts)
-            save_config(cfg, Path(cfg.output) / "meta" / CONFIG_NAME)
-            print(json.dumps(summary))
-            return
-        plan = CollectionPlan(
-            task=cfg.task,
-            num_demos=cfg.num_demos,
-            obs_mode=cfg.obs,
-            repo_id=cfg.repo_id,
-            seed=cfg.seed,
-            sim_backend=cfg.sim_backend,
-            num_envs=cfg.num_envs,
-            shard_size=cfg.shard_size,
-            hold_steps=cfg.hold_steps,
-            variant=cfg.variant,
-            variant_seed=cfg.variant_seed,
-            keep_failed=cfg.keep_failed,
-            max_attempts=cfg.max_attempts,
-        )
-        summary = collect_demos(plan, cfg.output, workers=cfg.workers, resume=cfg.resume, progress=cfg.progress)
+        else:
+            summary = _collect_maniskill(cfg)
     except (FileExistsError, ValueError, RuntimeError) as err:
         raise SystemExit(f"magic-collect: {err}") from err
     save_config(cfg, Path(cfg.output) / "meta" / CONFIG_NAME)
     print(json.dumps(summary))
+
+
+def _collect_maniskill(cfg: CollectConfig) -> dict:
+    from lerobot_magic.data.collection import CollectionPlan, collect_demos
+
+    plan = CollectionPlan(
+        task=cfg.task,
+        num_demos=cfg.num_demos,
+        obs_mode=cfg.obs,
+        repo_id=cfg.repo_id,
+        seed=cfg.seed,
+        sim_backend=cfg.sim_backend,
+        num_envs=cfg.num_envs,
+        shard_size=cfg.shard_size,
+        hold_steps=cfg.hold_steps,
+        variant=cfg.variant,
+        variant_seed=cfg.variant_seed,
+        keep_failed=cfg.keep_failed,
+        max_attempts=cfg.max_attempts,
+    )
+    return collect_demos(plan, cfg.output, workers=cfg.workers, resume=cfg.resume, progress=cfg.progress)
 
 
 if __name__ == "__main__":
