@@ -33,7 +33,8 @@ class LiberoExpertSuccessConfig:
 def main() -> None:
     cfg = parse_config(LiberoExpertSuccessConfig, "benchmarks/libero_expert_success.py")
     save_config(cfg, Path("outputs/benchmarks") / "libero_expert_success_config.json")
-    from lerobot_magic.experts.libero_object import LiberoObjectExpert, make_libero_object_env, rollout
+    from lerobot_magic.envs.libero import make_libero_object_env
+    from lerobot_magic.experts.libero_object import LiberoObjectExpert, rollout
 
     expert, results = LiberoObjectExpert(), {}
     for task_id in cfg.task_ids:

@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from lerobot_magic.scripts.cli import parse_config, save_config
-from lerobot_magic.scripts.collect import libero_task_id
+from lerobot_magic.envs.libero import libero_task_id
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 TEST_SEED = 100_000

@@ -44,6 +44,13 @@ def evaluate_policy(policy, preprocessor, postprocessor, task: str = "PickCube-v
     from lerobot.envs.utils import preprocess_observation
 
     from lerobot_magic.envs.lerobot_env import ManiSkillLeRobotEnv
+    from lerobot_magic.envs.libero import libero_task_id
+
+    if libero_task_id(task) is not None:
+        if obs_mode != "state" or on_step is not None:
+            raise ValueError(f"{task}: LIBERO evaluation is state-only and takes no on_step; got obs_mode={obs_mode!r}")
+        return evaluate_libero_policy(policy, preprocessor, postprocessor, task, n_episodes, seed, max_episode_steps,
+                                      progress)
 
     env = ManiSkillLeRobotEnv(task, obs_mode=obs_mode, render_mode=None, max_episode_steps=max_episode_steps,
                               ignore_terminations=True)
@@ -74,6 +81,45 @@ def evaluate_policy(policy, preprocessor, postprocessor, task: str = "PickCube-v
     return EvalResult(task=task, n_episodes=n_episodes, success_once=float(np.mean(once)),
                       success_at_end=float(np.mean(at_end)), episode_success_once=once,
                       episode_success_at_end=at_end, seeds=seeds)
+
+
+def evaluate_libero_policy(policy, preprocessor, postprocessor, task: str, n_episodes: int = 20,
+                           seed: int = 1_000_000, max_episode_steps: int | None = None,
+                           progress: bool = True) -> EvalResult:
+    """Roll out `policy` on libero_object/<i> (`envs/libero.py`): placements LIBERO samples for seeds seed,
+    seed + 1, ... (never the suite's init states the demos start from), the policy's absolute targets executed by
+    OSC_POSE in absolute mode, LIBERO's success ending an episode (so success_once equals success_at_end)."""
+    from lerobot_magic.envs.libero import (LIBERO_EPISODE_STEPS, absolute_command, libero_observation, libero_task_id,
+                                           make_libero_object_env, tool_offset)
+
+    env = make_libero_object_env(libero_task_id(task), control_mode="absolute", init_states=False)
+    steps = max_episode_steps or LIBERO_EPISODE_STEPS
+    once, seeds = [], []
+    policy.eval()
+    bar = tqdm(range(n_episodes), desc=f"eval {task}", disable=not progress)
+    try:
+        for i in bar:
+            raw, _ = env.reset(seed=seed + i)
+            policy.reset()
+            succeeded, offset = False, tool_offset(env)
+            for _ in range(steps):
+                batch = {k: torch.from_numpy(v) for k, v in libero_observation(env, raw).items()}
+                batch["task"] = [env.task_description]
+                with torch.inference_mode():
+                    action = postprocessor(policy.select_action(preprocessor(batch)))
+                raw, _, terminated, _, info = env.step(absolute_command(action.cpu().numpy()[0], offset))
+                if info["is_success"]:
+                    succeeded = True
+                if terminated:
+                    break
+            once.append(succeeded)
+            seeds.append(seed + i)
+            bar.set_postfix(success=f"{np.mean(once):.0%}")
+    finally:
+        env.close()
+    return EvalResult(task=task, n_episodes=n_episodes, success_once=float(np.mean(once)),
+                      success_at_end=float(np.mean(once)), episode_success_once=once, episode_success_at_end=once,
+                      seeds=seeds)
 
 
 def add_batch_axis(obs: dict) -> dict:

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_magic import se3
 from lerobot_magic.data.convert_libero import EE_TARGET, TCP_POSE, ee_columns
 from lerobot_magic.envs.libero_assets import LiberoAssetsMissing, libero_assets
 from lerobot_magic.experts.variants import VARIANTS
@@ -47,7 +46,7 @@ def test_the_state_is_libero_s_ee_states_and_gripper_states():
     pytest.importorskip("robosuite")
     from robosuite.utils import transform_utils
 
-    from lerobot_magic.data.collect_libero import agent_state
+    from lerobot_magic.envs.libero import agent_state
 
     rng = np.random.default_rng(0)
     quats = rng.standard_normal((50, 4))
@@ -97,16 +96,13 @@ def test_scripted_clean_and_noisy_demos_in_lerobots_libero_layout(assets, tmp_pa
         np.testing.assert_array_equal(ep["next.reward"].reshape(-1), success.astype(np.float32))
         assert np.abs(ep[ACTION]).max() <= 1.0 and set(np.unique(ep[ACTION][:, 6])) == {-1.0, 1.0}
 
-        # magic columns: exactly convert_libero's derivation from the stored state and the gripper command
-        tcp_pose, ee_target = ee_columns(ep[STATE][:, :6], ep[ACTION][:, 6])
+        # magic columns: exactly convert_libero's derivation from the stored state and the command
+        tcp_pose, ee_target = ee_columns(ep[STATE][:, :6], ep[ACTION])
         np.testing.assert_array_equal(ep[TCP_POSE], tcp_pose)
         np.testing.assert_array_equal(ep[EE_TARGET], ee_target)
         assert (ep[TCP_POSE][:, 3] >= 0).all()
-        # frame t's target is the pose of frame t + 1 (position, Euler XYZ of its quaternion), gripper sign flipped
-        np.testing.assert_allclose(ep[EE_TARGET][:-1, :3], ep[TCP_POSE][1:, :3], atol=1e-6)
-        R_target = se3.euler_xyz_to_matrix(torch.as_tensor(ep[EE_TARGET][:-1, 3:6], dtype=torch.float64))
-        R_next = se3.quaternion_to_matrix(torch.as_tensor(ep[TCP_POSE][1:, 3:], dtype=torch.float64))
-        assert (R_target - R_next).abs().max() < 1e-5
+        # frame t's target is the goal its command set: 0.05 m per unit from the pose of frame t
+        np.testing.assert_allclose(ep[EE_TARGET][:, :3], ep[TCP_POSE][:, :3] + 0.05 * ep[ACTION][:, :3], atol=1e-6)
         np.testing.assert_array_equal(ep[EE_TARGET][:, 6], -ep[ACTION][:, 6])
         # the state's position is the tcp position; the grip site went down to the object and up to the carry height
         np.testing.assert_array_equal(ep[TCP_POSE][:, :3], ep[STATE][:, :3])
@@ -165,7 +161,7 @@ def test_bad_arguments_are_refused_before_anything_is_built(assets, tmp_path):
 def test_a_failure_mid_collection_leaves_nothing_behind(assets, tmp_path, monkeypatch):
     """The dataset is staged: an error after one episode has been written leaves neither the root nor the staging
     folder (the env and the episodes are faked here; the writer is the real one)."""
-    import lerobot_magic.experts.libero_object as libero_object
+    import lerobot_magic.envs.libero as libero_env
     from lerobot_magic.data import collect_libero
 
     class FakeEnv:
@@ -179,7 +175,7 @@ def test_a_failure_mid_collection_leaves_nothing_behind(assets, tmp_path, monkey
             self.closed = True
 
     env = FakeEnv()
-    monkeypatch.setattr(libero_object, "make_libero_object_env", lambda *a, **k: env)
+    monkeypatch.setattr(libero_env, "make_libero_object_env", lambda *a, **k: env)
     calls = []
 
     def episode(*args):

@@ -93,17 +93,19 @@ def test_demos_become_lerobots_libero_layout_with_the_end_effector_trajectory(tm
     image = (frame["observation.images.image"].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
     np.testing.assert_array_equal(image, raw["agentview_rgb"][3, ::-1, ::-1])
     assert (image[-1, -1] == 255).all() and (image[0, 0] == 0).all()
-    # MAGIC's columns: the pose (quaternion w, x, y, z) and the pose reached one frame later as the target
-    R = se3.axis_angle_to_matrix(torch.tensor(raw["ee_states"][3:5, 3:], dtype=torch.float64))
+    # MAGIC's columns: the pose (quaternion w, x, y, z) and, as the target, the goal frame 3's command gave OSC:
+    # p + 0.05 a_xyz and R(0.5 a_rot) R (robosuite's delta mode, world frame; commands clipped to [-1, 1])
+    R = se3.axis_angle_to_matrix(torch.tensor(raw["ee_states"][3, 3:], dtype=torch.float64))
     tcp = frame[TCP_POSE].double()
     np.testing.assert_allclose(tcp[:3].numpy(), raw["ee_states"][3, :3], atol=1e-6)
-    np.testing.assert_allclose(se3.quaternion_to_matrix(tcp[3:][None])[0].numpy(), R[0].numpy(), atol=1e-5)
+    np.testing.assert_allclose(se3.quaternion_to_matrix(tcp[3:][None])[0].numpy(), R.numpy(), atol=1e-5)
+    command = np.clip(raw["actions"][3], -1, 1)
     target = frame[EE_TARGET].double()
-    np.testing.assert_allclose(target[:3].numpy(), raw["ee_states"][4, :3], atol=1e-6)
-    np.testing.assert_allclose(se3.euler_xyz_to_matrix(target[3:6][None])[0].numpy(), R[1].numpy(), atol=1e-5)
+    np.testing.assert_allclose(target[:3].numpy(), raw["ee_states"][3, :3] + 0.05 * command[:3], atol=1e-6)
+    turn = se3.axis_angle_to_matrix(torch.tensor(0.5 * command[3:6], dtype=torch.float64))
+    np.testing.assert_allclose(se3.euler_xyz_to_matrix(target[3:6][None])[0].numpy(), (turn @ R).numpy(), atol=1e-5)
     assert float(target[6]) == -raw["actions"][3, 6]  # LIBERO's -1 open is MAGIC's +1 open
     last = dataset[11]
-    np.testing.assert_allclose(last[EE_TARGET][:3].numpy(), raw["ee_states"][11, :3], atol=1e-6)  # holds its own
     assert bool(last["next.success"]) and float(last["next.reward"]) == 1.0 and not bool(dataset[10]["next.success"])
 
 
@@ -182,6 +184,37 @@ def test_a_lerobot_format_libero_dataset_gets_the_same_end_effector_columns(tmp_
         add_magic_columns(tmp_path / "again", tmp_path / "twice")
     with pytest.raises(ValueError, match=r"'observation.state' has shape \(18,\)"):
         add_magic_columns(Path(__file__).parents[1] / "datasets" / "pickcube_state", tmp_path / "not_libero")
+
+
+def test_magic_layout_puts_the_targets_in_action_and_keeps_the_osc_command(tmp_path):
+    """`magic-convert libero_magic`: action = the pd_ee_pose target (magic.ee_target, re-derived), observation.tcp_pose,
+    the OSC command kept as osc_action, the magic.* columns gone; the policy reads it as any MAGIC dataset; a second
+    conversion and a dataset that is not LIBERO's are refused by name."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    from lerobot_magic.data.convert_libero import OSC_ACTION
+    from lerobot_magic.scripts.convert import main
+
+    path = write_libero_file(tmp_path / "demo.hdf5", num_demos=2, T=7)
+    convert_libero([path], tmp_path / "libero", use_videos=False, progress=False)
+    main(["libero_magic", f"--root={tmp_path / 'libero'}", f"--output={tmp_path / 'magic'}"])
+    libero, magic = load(tmp_path / "libero"), load(tmp_path / "magic")
+    features = magic.meta.features
+    assert TCP_POSE not in features and EE_TARGET not in features
+    assert features["action"]["names"] == ["x", "y", "z", "roll", "pitch", "yaw", "gripper"]
+    column = lambda d, k: np.stack(d.hf_dataset[k])  # noqa: E731
+    np.testing.assert_allclose(column(magic, "action"), column(libero, EE_TARGET), atol=1e-6)
+    np.testing.assert_allclose(column(magic, "observation.tcp_pose"), column(libero, TCP_POSE), atol=1e-6)
+    np.testing.assert_array_equal(column(magic, OSC_ACTION), column(libero, "action"))
+    np.testing.assert_array_equal(column(magic, "observation.state"), column(libero, "observation.state"))
+    stats = LeRobotDatasetMetadata("local/magic", root=tmp_path / "magic").stats
+    np.testing.assert_allclose(stats["action"]["mean"], column(libero, EE_TARGET).mean(0), atol=1e-5)
+    with pytest.raises(SystemExit, match="MAGIC's layout already"):
+        main(["libero_magic", f"--root={tmp_path / 'magic'}", f"--output={tmp_path / 'twice'}"])
+    with pytest.raises(SystemExit, match=r"'observation.state' has shape \(18,\)"):
+        main(["libero_magic", f"--root={Path(__file__).parents[1] / 'datasets' / 'pickcube_state'}",
+              f"--output={tmp_path / 'not_libero'}"])
+    assert not (tmp_path / "twice").exists() and not (tmp_path / "not_libero").exists()
 
 
 # ---------------------------------------------------------------------------- LeRobot's libero env, assets from PyPI

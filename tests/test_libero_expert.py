@@ -14,8 +14,8 @@ def test_the_libero_object_expert_puts_the_soup_in_the_basket():
         libero_assets()
     except LiberoAssetsMissing as e:
         pytest.skip(f"LIBERO's meshes are not installed: {e}")
-    from lerobot_magic.experts.libero_object import (RELEASE, LiberoObjectExpert, libero_state, make_libero_object_env,
-                                                    rollout)
+    from lerobot_magic.envs.libero import make_libero_object_env
+    from lerobot_magic.experts.libero_object import RELEASE, LiberoObjectExpert, libero_state, rollout
 
     env = make_libero_object_env(0)
     try:

@@ -53,9 +53,10 @@ from scipy.spatial.transform import Rotation
 from lerobot_magic.data.convert_libero import (ACTION_NAMES, EE_TARGET, IMAGE_KEYS, LIBERO_FPS, STATE_NAMES, TCP_POSE,
                                                ee_columns)
 from lerobot_magic.data.recorder import NEXT_DONE, NEXT_REWARD, NEXT_SUCCESS, DemoRecorder
+from lerobot_magic.envs.libero import LIBERO_OBJECT, SUITE, agent_state, environment_state, libero_suite
 from lerobot_magic.experts.variants import TeacherVariant, teacher_variant
 
-SUITE = "libero_object"
+
 OBS_STATE, OBS_ENV_STATE, ACTION = "observation.state", "observation.environment_state", "action"
 ENV_STATE_NAMES = ["obj_x", "obj_y", "obj_z", "obj_qw", "obj_qx", "obj_qy", "obj_qz",
                    "basket_x", "basket_y", "basket_z"]
@@ -67,38 +68,7 @@ STAND_IN = ("Scripted stand-ins for LIBERO's human-teleoperated demonstrations (
 
 
 def libero_object_task_count() -> int:
-    from lerobot_magic.envs.libero_assets import use_libero_assets
-
-    use_libero_assets()  # LIBERO_CONFIG_PATH before LIBERO is imported
-    from lerobot.envs.libero import _get_suite
-
-    return len(_get_suite(SUITE).tasks)
-
-
-def agent_state(obs: dict) -> np.ndarray:
-    """observation.state (8,) float32 from a LiberoEnv observation, through LeRobot's own conversion (what a policy
-    sees under `lerobot-eval --env.type=libero`)."""
-    from lerobot.envs.utils import preprocess_observation
-    from lerobot.processor.env_processor import LiberoProcessorStep
-
-    eef, gripper = obs["robot_state"]["eef"], obs["robot_state"]["gripper"]
-    batched = {"robot_state": {"eef": {"pos": np.asarray(eef["pos"])[None], "quat": np.asarray(eef["quat"])[None]},
-                               "gripper": {"qpos": np.asarray(gripper["qpos"])[None]}}}
-    state = LiberoProcessorStep().observation(preprocess_observation(batched))[OBS_STATE]
-    return state[0].numpy().astype(np.float32)
-
-
-def environment_state(env) -> np.ndarray:
-    """observation.environment_state (10,): object position, object quaternion (w >= 0), basket target, world frame."""
-    from lerobot_magic.experts.libero_object import libero_state
-
-    inner = env._env.env
-    s = libero_state(env)
-    quat = np.array(inner.sim.data.body_xquat[inner.obj_body_id[inner.obj_of_interest[0]]], dtype=np.float64)  # wxyz
-    quat = quat / np.linalg.norm(quat)
-    if quat[0] < 0:
-        quat = -quat
-    return np.concatenate([s["obj_pos"], quat, s["basket_pos"]]).astype(np.float32)
+    return len(libero_suite().tasks)
 
 
 class LiberoVariantTeacher:
@@ -231,7 +201,8 @@ def collect_libero_object(task_id: int, num_demos: int, root: str | Path, repo_i
     else 2 * num_demos + 10, wrapping around the init states with fresh noise). Returns a summary."""
     from tqdm.auto import tqdm
 
-    from lerobot_magic.experts.libero_object import LiberoObjectExpert, make_libero_object_env
+    from lerobot_magic.envs.libero import make_libero_object_env
+    from lerobot_magic.experts.libero_object import LiberoObjectExpert
 
     variant = teacher_variant(variant) if isinstance(variant, str) else variant
     if not isinstance(variant, TeacherVariant):
@@ -270,7 +241,7 @@ def collect_libero_object(task_id: int, num_demos: int, root: str | Path, repo_i
                 if not (ep["success"] or variant.keep_failed):
                     bar.set_postfix(success=f"{sum(a['success'] for a in attempts)}/{len(attempts)}")
                     continue
-                tcp_pose, ee_target = ee_columns(ep[OBS_STATE][:, :6], ep[ACTION][:, 6])  # as convert_libero does
+                tcp_pose, ee_target = ee_columns(ep[OBS_STATE][:, :6], ep[ACTION])  # as convert_libero does
                 T = len(ep[ACTION])
                 done = np.zeros((T, 1), dtype=bool)
                 done[-1] = True
@@ -292,6 +263,7 @@ def collect_libero_object(task_id: int, num_demos: int, root: str | Path, repo_i
                 "demonstrator": "scripted",
                 "stand_in_for": "LIBERO human teleoperation demos",
                 "label": STAND_IN,
+                "env_id": f"{LIBERO_OBJECT}{task_id}",  # magic-train's and magic-finetune's --task
                 "suite": SUITE, "task_id": task_id, "task": env.task, "task_description": env.task_description,
                 "expert": teacher.name,
                 "variant": variant.to_dict(), "variant_seed": variant_seed,

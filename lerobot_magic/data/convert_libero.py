@@ -11,8 +11,14 @@ For MAGIC's Teacher and Muscle, which score SE(3) segments, two more columns der
 trajectory that the commands achieved; their names do not start with `observation` or `action`, so LeRobot's
 feature typing (`dataset_to_policy_features`) leaves them out of every other policy's inputs and outputs:
     magic.tcp_pose (7,)         ee position + quaternion (w, x, y, z; w >= 0), as observation.tcp_pose elsewhere
-    magic.ee_target (7,)        the pose reached one frame later as a pd_ee_pose target (xyz, Euler XYZ,
-                                gripper in [-1, 1] with -1 closed: LIBERO's +1 "close" command negated)
+    magic.ee_target (7,)        the goal pose the frame's command gave the OSC controller, as a pd_ee_pose
+                                target (xyz, Euler XYZ, gripper in [-1, 1] with -1 closed: LIBERO's +1
+                                "close" command negated). robosuite's OSC_POSE in delta mode sets its goal
+                                to p + 0.05 a_xyz and R(0.5 a_rot) R_ee (world frame, `output_max`), so this
+                                target sent to the same controller in absolute mode (LeRobot's LiberoEnv
+                                `control_mode="absolute"`, what MAGIC's LIBERO env executes) repeats the
+                                demo: tests/test_libero_env.py replays one. The pose reached a frame later
+                                lags that goal by about half a step, so it would make a slower policy.
 The file's own attrs are checked: frames are rotated only when `macros_image_convention` is "opengl"
 (LIBERO's default, rendered upside down); "opencv" frames are kept.
 """
@@ -35,6 +41,7 @@ STATE_NAMES = ["eef_x", "eef_y", "eef_z", "eef_axis_angle_x", "eef_axis_angle_y"
                "gripper_qpos_left", "gripper_qpos_right"]
 ACTION_NAMES = ["dx", "dy", "dz", "drx", "dry", "drz", "gripper"]
 TCP_POSE, EE_TARGET = "magic.tcp_pose", "magic.ee_target"
+OSC_ACTION = "osc_action"  # MAGIC's layout keeps the OSC command here (`to_magic_layout`)
 
 
 class LiberoFileError(ValueError):
@@ -113,17 +120,31 @@ def read_libero_file(path: str | Path) -> dict:
     return {"task": task, "image_convention": convention, "demos": demos}
 
 
-def ee_columns(ee_states: np.ndarray, gripper_command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(T, 6) ee position + axis-angle, (T,) LIBERO gripper commands (+1 close) -> magic.tcp_pose (T, 7) and
-    magic.ee_target (T, 7): frame t's target is the pose reached at t + 1 (the last frame holds its own)."""
+# robosuite's OSC_POSE `output_max` in LIBERO's controller config: metres and radians per unit of a delta command.
+OSC_POSITION_SCALE, OSC_ROTATION_SCALE = 0.05, 0.5
+
+
+def osc_goal(ee_pos, ee_rot, command):
+    """The goal OSC_POSE (delta mode) sets for a command in [-1, 1]^7: p + 0.05 a_xyz, R(0.5 a_rot) R_ee.
+    Torch (..., 3), (..., 3, 3), (..., 7) float64 -> goal position (..., 3), rotation (..., 3, 3)."""
+    command = command.clamp(-1, 1)  # robosuite clips to input_max before scaling
+    position = ee_pos + OSC_POSITION_SCALE * command[..., :3]
+    rotation = se3.axis_angle_to_matrix(OSC_ROTATION_SCALE * command[..., 3:6]) @ ee_rot
+    return position, rotation
+
+
+def ee_columns(ee_states: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 6) ee position + axis-angle, (T, 7) LIBERO OSC_POSE delta commands (gripper +1 close) ->
+    magic.tcp_pose (T, 7) and magic.ee_target (T, 7): frame t's target is the goal its command set (`osc_goal`)."""
     pos = torch.as_tensor(ee_states[:, :3], dtype=torch.float64)
     R = se3.axis_angle_to_matrix(torch.as_tensor(ee_states[:, 3:6], dtype=torch.float64))
     quat = se3.matrix_to_quaternion(R)
     quat = torch.where(quat[:, :1] < 0, -quat, quat)  # one of q, -q: w >= 0
     tcp_pose = torch.cat([pos, quat], dim=1)
-    nxt = torch.cat([torch.arange(1, len(pos)), torch.tensor([len(pos) - 1])])
-    gripper = -torch.as_tensor(gripper_command, dtype=torch.float64).clamp(-1, 1)[:, None]
-    target = torch.cat([pos[nxt], se3.matrix_to_euler_xyz(R[nxt]), gripper], dim=1)
+    command = torch.as_tensor(actions, dtype=torch.float64)
+    goal_pos, goal_rot = osc_goal(pos, R, command)
+    gripper = -command[:, 6:7].clamp(-1, 1)
+    target = torch.cat([goal_pos, se3.matrix_to_euler_xyz(goal_rot), gripper], dim=1)
     return tcp_pose.float().numpy(), target.float().numpy()
 
 
@@ -167,7 +188,7 @@ def convert_libero(files: list[str | Path], output: str | Path, repo_id: str | N
             rotate = c["image_convention"] == "opengl"
             for demo in c["demos"]:
                 state = np.concatenate([demo["ee_states"], demo["gripper_states"]], axis=1).astype(np.float32)
-                tcp_pose, ee_target = ee_columns(state[:, :6], demo["actions"][:, 6])  # from what the dataset holds
+                tcp_pose, ee_target = ee_columns(state[:, :6], demo["actions"])  # from what the dataset holds
                 success = demo["rewards"] > 0
                 for t in range(len(state)):
                     frame = {IMAGE_KEYS[k]: np.ascontiguousarray(demo[k][t, ::-1, ::-1] if rotate else demo[k][t])
@@ -214,7 +235,7 @@ def add_magic_columns(root: str | Path, output: str | Path, repo_id: str | None 
     ee_target = np.zeros((len(state), 7), dtype=np.float32)
     for e in np.unique(episode):
         rows = np.flatnonzero(episode == e)
-        tcp_pose[rows], ee_target[rows] = ee_columns(state[rows, :6], action[rows, 6])
+        tcp_pose[rows], ee_target[rows] = ee_columns(state[rows, :6], action[rows])
     vector = {"dtype": "float32", "shape": (7,)}
     add = {TCP_POSE: (tcp_pose, {**vector, "names": ["x", "y", "z", "qw", "qx", "qy", "qz"]}),
            EE_TARGET: (ee_target, {**vector, "names": ["x", "y", "z", "roll", "pitch", "yaw", "gripper"]}),
@@ -222,3 +243,47 @@ def add_magic_columns(root: str | Path, output: str | Path, repo_id: str | None 
     _rewrite(source, output, repo_id or f"local/{output.name}", replace={}, add=add,
              info={"source": str(root), "added": sorted(add)})
     return {"root": str(output), "frames": len(state), "episodes": int(len(np.unique(episode))), "added": sorted(add)}
+
+
+def to_magic_layout(root: str | Path, output: str | Path, repo_id: str | None = None,
+                    episodes_succeed: bool = True) -> dict:
+    """A LeRobot-format LIBERO dataset (LeRobot's layout, with or without the magic.* columns) -> the layout MAGIC
+    trains on and its LIBERO env executes, as the SO-101 and UR3e conversions make theirs:
+        action (7,)                 the pd_ee_pose target: magic.ee_target (the goal each command set, `osc_goal`)
+        observation.tcp_pose (7,)   magic.tcp_pose
+        osc_action (7,)             the recorded OSC_POSE delta command, kept
+    The magic.* columns go (they became these two). Everything else is copied (videos not re-encoded),
+    meta/magic_collection.json included, so magic-train and
+    magic-finetune find the task (`libero_object/<i>`) there. The target and pose are derived per episode from the
+    state and the command (`ee_columns`), whether or not the dataset has magic.* columns."""
+    from lerobot_magic.data.convert_robots import _open, _rewrite, _success_rewards
+    from lerobot_magic.data.recorder import COLLECTION_INFO
+    from lerobot_magic.envs.maniskill import OBS_TCP_POSE
+
+    root, output, info, source = _open(root, output)
+    features = info["features"]
+    for key, size in (("observation.state", 8), ("action", 7)):
+        shape = tuple(features.get(key, {}).get("shape", ()))
+        if shape != (size,):
+            raise ValueError(f"{root}: {key!r} has shape {shape or 'none'}; LeRobot's LIBERO layout has ({size},)")
+    if OBS_TCP_POSE in features or OSC_ACTION in features:
+        raise ValueError(f"{root}: already has {OBS_TCP_POSE!r} / {OSC_ACTION!r}: it is in MAGIC's layout already")
+    columns = source.hf_dataset.with_format("numpy")
+    state, action = np.stack(columns["observation.state"]), np.stack(columns["action"])
+    episode = np.asarray(columns["episode_index"]).reshape(-1)
+    tcp_pose = np.zeros((len(state), 7), dtype=np.float32)
+    ee_target = np.zeros((len(state), 7), dtype=np.float32)
+    for e in np.unique(episode):  # always from state and command: magic.* columns of an older release may differ
+        rows = np.flatnonzero(episode == e)
+        tcp_pose[rows], ee_target[rows] = ee_columns(state[rows, :6], action[rows])
+    vector = {"dtype": "float32", "shape": (7,)}
+    _rewrite(source, output, repo_id or f"local/{output.name}",
+             replace={"action": (ee_target.astype(np.float32),
+                                 {**vector, "names": ["x", "y", "z", "roll", "pitch", "yaw", "gripper"]})},
+             add={OBS_TCP_POSE: (tcp_pose.astype(np.float32), {**vector, "names": ["x", "y", "z", "qw", "qx", "qy", "qz"]}),
+                  OSC_ACTION: (action.astype(np.float32), {**vector, "names": ACTION_NAMES}),
+                  **_success_rewards(info, source, root, episodes_succeed)},
+             info={"source": str(root), "layout": "magic", "action": f"{EE_TARGET} (osc_goal of the command)",
+                   OBS_TCP_POSE: TCP_POSE, OSC_ACTION: "the recorded OSC_POSE delta command"},
+             keep_meta=(COLLECTION_INFO,), remove=tuple(k for k in (TCP_POSE, EE_TARGET) if k in features))
+    return {"root": str(output), "frames": len(state), "episodes": int(len(np.unique(episode)))}

@@ -81,9 +81,12 @@ def _success_rewards(info: dict, source, root: Path, episodes_succeed: bool) -> 
             NEXT_SUCCESS: (last[:, None], flag), NEXT_DONE: (last[:, None], flag)}
 
 
-def _rewrite(source, output: Path, repo_id: str, replace: dict, add: dict, info: dict) -> None:
+def _rewrite(source, output: Path, repo_id: str, replace: dict, add: dict, info: dict,
+             keep_meta: tuple[str, ...] = (), remove: tuple[str, ...] = ()) -> None:
     """`source` with the features in `replace` (name -> (values, spec)) replaced and those in `add` added,
-    written to `output` atomically, statistics recomputed, `info` saved as CONVERSION_INFO."""
+    written to `output` atomically, statistics recomputed, `info` saved as CONVERSION_INFO; the files `keep_meta`
+    (paths under the dataset root, e.g. meta/magic_collection.json) copied when the source has them, and the
+    features `remove` dropped."""
     from lerobot.datasets.dataset_tools import modify_features, recompute_stats
 
     staging = output.parent / f".{output.name}.converting"
@@ -92,14 +95,18 @@ def _rewrite(source, output: Path, repo_id: str, replace: dict, add: dict, info:
     try:
         if replace:  # LeRobot's tools cannot replace a feature in one pass: move the old ones away, then add the new
             renamed = {f"_magic_new_{k}": v for k, v in replace.items()}
-            step = modify_features(source, add_features={**add, **renamed}, remove_features=list(replace),
+            step = modify_features(source, add_features={**add, **renamed}, remove_features=[*replace, *remove],
                                    output_dir=staging / "step", repo_id=repo_id)
             result = modify_features(step, add_features=replace, remove_features=list(renamed),
                                      output_dir=staged, repo_id=repo_id)
         else:
-            result = modify_features(source, add_features=add, output_dir=staged, repo_id=repo_id)
+            result = modify_features(source, add_features=add, remove_features=list(remove) or None,
+                                     output_dir=staged, repo_id=repo_id)
         recompute_stats(result)
         (staged / CONVERSION_INFO).write_text(json.dumps(info, indent=2))
+        for name in keep_meta:
+            if (Path(source.root) / name).exists():
+                shutil.copyfile(Path(source.root) / name, staged / name)
         staged.rename(output)
     finally:
         shutil.rmtree(staging, ignore_errors=True)

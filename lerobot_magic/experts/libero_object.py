@@ -139,33 +139,6 @@ class LiberoObjectExpert:
         return np.clip(action, -1.0, 1.0)
 
 
-def stop_rendering(env) -> None:
-    """Turn off LIBERO's cameras for state-only rollouts (about 3x faster on CPU): the expert needs no pixels.
-
-    LiberoEnv always builds both cameras; this disables their robosuite observables on the inner env (kept across
-    its hard resets) and has LiberoEnv format no images, so `obs["pixels"]` is empty from the next reset on."""
-    env._ensure_env()
-    inner = env._env.env
-    for camera in inner.camera_names:
-        inner.modify_observable(f"{camera}_image", "enabled", False)
-    env.camera_name = []
-
-
-def make_libero_object_env(task_id: int, render: bool = False, size: int = 64):
-    """LeRobot's LiberoEnv for libero_object task `task_id`, meshes from the `[libero]` extra's wheels; state-only
-    (no rendering) unless `render`. Its `init_state_id` picks the init state the next reset loads."""
-    from lerobot_magic.envs.libero_assets import use_libero_assets
-
-    use_libero_assets()  # before LIBERO builds anything: meshes, MUJOCO_GL, LIBERO_CONFIG_PATH
-    from lerobot.envs.libero import LiberoEnv, _get_suite
-
-    env = LiberoEnv(_get_suite("libero_object"), task_id, "libero_object", obs_type="pixels_agent_pos",
-                    observation_width=size, observation_height=size)
-    if not render:
-        stop_rendering(env)
-    return env
-
-
 def rollout(env, expert: LiberoObjectExpert, init_state: int, max_steps: int = 280) -> int | None:
     """Run `expert` from the suite's init state `init_state` (LiberoEnv's reset settles it for 10 no-op steps);
     the number of steps to the env's own `is_success` (LIBERO's `_check_success`), or None within `max_steps`

@@ -149,6 +149,7 @@ class GameConfig:
             self.successes_join_demos = "off"
 
     def validate(self) -> None:
+        from lerobot_magic.envs.libero import libero_task_id, libero_task_spec
         from lerobot_magic.envs.maniskill import task_spec
 
         if self.robot is not None and self.env.robot not in (None, self.robot.type):
@@ -157,7 +158,13 @@ class GameConfig:
         if self.robot is not None and self.teleop is None:
             raise ValueError(f"--robot.type={self.robot.type}: the game on an arm needs the person's device, "
                              "--teleop.type=so101_leader (with --events.type=keyboard), keyboard_ee or gamepad")
-        if arm is None:
+        if arm is None and libero_task_id(self.env.task) is not None:
+            libero_task_spec(self.env.task)  # the task id checked against the suite
+            if self.env.num_envs != 1 or self.env.num_workers != 1 or self.env.reward != "sparse":
+                raise ValueError(f"--env.task={self.env.task}: LIBERO runs one env in this process with its sparse "
+                                 f"success reward; got --env.num_envs={self.env.num_envs}, --env.num_workers="
+                                 f"{self.env.num_workers}, --env.reward={self.env.reward}")
+        elif arm is None:
             task_spec(self.env.task)
         elif self.teacher == "oracle" or self.queries != "none" or self.env.num_workers != 1:
             raise ValueError(f"--robot {arm}: an arm plays one env with the human's takeovers; the "

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from lerobot_magic.envs.libero import libero_task_id
 from lerobot_magic.envs.maniskill import OBS_TCP_POSE, ensure_vulkan_icd
 from lerobot_magic.game.checkpoint import (PRETRAINED, last_checkpoint, load_game_state, remove_partial,
                                            save_checkpoint, set_rng_state)
@@ -61,6 +62,12 @@ def load_policy(cfg: GameConfig, checkpoint: Path | None = None):
 
 def make_segment_env(cfg: GameConfig, horizon: int, seeds: list[int] | None, with_expert: bool, gamma: float):
     """One batched SegmentEnv (GPU sub-scenes, or one CPU env), or CPU envs across worker processes."""
+    if libero_task_id(cfg.env.task) is not None:  # LeRobot's libero env: one MuJoCo scene, in this process
+        from lerobot_magic.game.libero_env import LiberoSegmentEnv
+
+        return LiberoSegmentEnv(cfg.env.task, cfg.env.obs_type, horizon, cfg.env.max_episode_steps,
+                                seed=seeds[0] if seeds else cfg.env_seed, with_expert=with_expert,
+                                reward_mode=cfg.env.reward)
     kwargs = dict(task=cfg.env.task, obs_mode=cfg.env.obs_type, num_envs=cfg.env.num_envs,
                   sim_backend=cfg.env.sim_backend, reward_mode=cfg.env.reward, gamma=gamma,
                   max_episode_steps=cfg.env.max_episode_steps, horizon=horizon, with_expert=with_expert)

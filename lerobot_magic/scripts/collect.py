@@ -22,21 +22,11 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from lerobot_magic.envs.libero import LIBERO_OBJECT, libero_task_id
 from lerobot_magic.envs.maniskill import TASKS
 from lerobot_magic.scripts.cli import parse_config, save_config
 
 CONFIG_NAME = "magic_collect_config.json"
-LIBERO_OBJECT = "libero_object/"  # --task=libero_object/<task id>: LeRobot's libero env, not ManiSkill
-
-
-def libero_task_id(task: str) -> int | None:
-    """The libero_object task id of --task=libero_object/<i>, None for a ManiSkill task."""
-    if not task.startswith(LIBERO_OBJECT):
-        return None
-    try:
-        return int(task[len(LIBERO_OBJECT):])
-    except ValueError as err:
-        raise ValueError(f"--task={task}: LIBERO-Object tasks are {LIBERO_OBJECT}<task id 0-9>") from err
 
 
 @dataclass

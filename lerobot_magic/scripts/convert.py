@@ -8,7 +8,8 @@
     magic-convert so101 --root=<lerobot-record dataset> --output=datasets/so101_pick   # joints -> SE(3) by FK
     magic-convert ur3e --root=<lerobot-record dataset> --output=datasets/ur3e_pick     # TCP pose split out
     magic-convert libero pick_up_the_ketchup_demo.hdf5 --output=datasets/libero_ketchup  # LeRobot's LIBERO layout
-    magic-convert libero_lerobot --root=<HuggingFaceVLA/libero-style dataset> --output=datasets/libero_magic
+    magic-convert libero_lerobot --root=<HuggingFaceVLA/libero-style dataset> --output=datasets/libero_ee  # + magic.*
+    magic-convert libero_magic --root=datasets/libero_ketchup --output=datasets/libero_ketchup_magic  # what MAGIC trains on
 
 The first word names the conversion; the flags after it are its config's fields (LeRobot's draccus
 convention, lerobot_magic/scripts/cli.py; `--config_path` replays a saved config). The result has the
@@ -170,8 +171,30 @@ class LiberoLeRobotConversion:
         return summary
 
 
+@dataclass
+class LiberoMagicLayout:
+    """A LeRobot-format LIBERO dataset -> the layout MAGIC trains on: action = the pd_ee_pose target each OSC
+    command set, observation.tcp_pose, and the OSC command kept as osc_action (convert_libero.to_magic_layout)."""
+
+    root: Path | None = None  # the dataset (meta/info.json), with or without magic.* columns
+    output: Path | None = None  # dataset root; must not exist yet
+    repo_id: str | None = None  # default local/<output folder name>
+    episodes_succeed: bool = True  # no next.reward: every episode ends in success (LIBERO's human demos do)
+
+    def run(self) -> dict:
+        from lerobot_magic.data.convert_libero import to_magic_layout
+
+        missing = [f"--{k}" for k in ("root", "output") if getattr(self, k) is None]
+        if missing:
+            raise ValueError(f"libero_magic needs {', '.join(missing)}")
+        summary = to_magic_layout(self.root, self.output, self.repo_id, self.episodes_succeed)
+        save_config(self, Path(self.output) / "meta" / CONFIG_NAME)
+        return summary
+
+
 CONVERSIONS = {"maniskill": ManiSkillConversion, "canonical_roll": CanonicalRoll, "so101": SO101Conversion,
-               "ur3e": UR3eConversion, "libero": LiberoConversion, "libero_lerobot": LiberoLeRobotConversion}
+               "ur3e": UR3eConversion, "libero": LiberoConversion, "libero_lerobot": LiberoLeRobotConversion,
+               "libero_magic": LiberoMagicLayout}
 
 
 def main(argv: list[str] | None = None) -> None:
