@@ -48,19 +48,22 @@ LIBERO_STATE_COLUMNS = [6, 7]  # the gripper's qpos: the TCP pose enters through
 
 def load_episodes(root: Path, repo_id: str, libero: bool = False) -> list[dict[str, np.ndarray]]:
     """Per episode: state (T, S), tcp_pose (T, 7), env_state (T, D), action (T, 7) as pd_ee_pose targets
-    (LIBERO: MAGIC's `magic.tcp_pose` / `magic.ee_target` beside LeRobot's delta actions)."""
+    (LIBERO: derived from the state and LeRobot's delta commands by `convert_libero.ee_columns`, as
+    `magic-convert libero_magic` derives them, whatever magic.* columns an older collection stored)."""
+    from lerobot_magic.data.convert_libero import ee_columns
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot_magic.runtime import video_backend
 
     table = LeRobotDataset(repo_id, root=root, video_backend=video_backend()).hf_dataset.with_format("numpy")
     episode = np.asarray(table["episode_index"]).reshape(-1)
-    columns = {
-        "state": np.stack(table["observation.state"]),
-        "tcp_pose": np.stack(table["magic.tcp_pose" if libero else "observation.tcp_pose"]),
-        "env_state": np.stack(table["observation.environment_state"]),
-        "action": np.stack(table["magic.ee_target" if libero else "action"]),
-    }
-    return [{k: v[episode == e] for k, v in columns.items()} for e in np.unique(episode)]
+    columns = {"state": np.stack(table["observation.state"]), "env_state": np.stack(table["observation.environment_state"]),
+               "action": np.stack(table["action"])}
+    if not libero:
+        columns["tcp_pose"] = np.stack(table["observation.tcp_pose"])
+    episodes = [{k: v[episode == e] for k, v in columns.items()} for e in np.unique(episode)]
+    for ep in episodes if libero else ():
+        ep["tcp_pose"], ep["action"] = ee_columns(ep["state"][:, :6], ep["action"])
+    return episodes
 
 
 class SegmentSampler:
