@@ -16,7 +16,9 @@ Per decision it records
   beta                  the checkpoint's coupling at (s, g) (after its warm-up)
   subgoal_error_m       |x_g - x_g_expert|: how far the Learner's subgoal lies from the expert's
 and summarises them by episode outcome (succeeded / failed) and by whether the hand already holds the
-cube. Random directions give a cosine of 0 on average (spread 1/sqrt(7) = 0.38). Writes
+cube (LIBERO, `--task=libero_object/<i>`: whether the object is lifted 2 cm, in `LiberoSegmentEnv`), and reports
+beta_t's mean where the Teacher's direction is right (teacher_cos > 0) and where it is wrong. Random directions
+give a cosine of 0 on average (spread 1/sqrt(7) = 0.38). Writes
 docs/results/<name>.json.
 """
 
@@ -97,7 +99,8 @@ def measure(policy, pre, args: TeacherOnPolicyConfig) -> list[dict]:
     """One row per decision of `args.episodes` episodes."""
     from dataclasses import replace
 
-    from lerobot_magic.envs.maniskill import OBS_TCP_POSE
+    from lerobot_magic.envs.libero import libero_task_id
+    from lerobot_magic.envs.maniskill import OBS_ENV_STATE, OBS_TCP_POSE
     from lerobot_magic.game.config import GameConfig
     from lerobot_magic.game.players import Players
     from lerobot_magic.game.replay import to_tensor_obs
@@ -107,8 +110,19 @@ def measure(policy, pre, args: TeacherOnPolicyConfig) -> list[dict]:
     policy.config = replace(policy.config, brain_actor=args.brain_actor)
     players = Players(policy, pre, GameConfig(teacher="learned"))
     c = policy.config
-    env = SegmentEnv(args.task, horizon=c.horizon, seed=args.seed, with_expert=True)
-    sim = env.unwrapped
+    if libero_task_id(args.task) is not None:
+        from lerobot_magic.game.libero_env import LiberoSegmentEnv
+
+        env = LiberoSegmentEnv(args.task, horizon=c.horizon, seed=args.seed, with_expert=True)
+
+        def holding() -> bool:  # LIBERO: the object lifted 2 cm above where the episode found it
+            return bool(env.obs[OBS_ENV_STATE][0, 2] > start_z + 0.02)
+    else:
+        env = SegmentEnv(args.task, horizon=c.horizon, seed=args.seed, with_expert=True)
+        sim = env.unwrapped
+
+        def holding() -> bool:
+            return bool(sim.agent.is_grasping(sim.cube)[0]) if hasattr(sim, "cube") else False
     rows: list[dict] = []
     env.reset()
     episode, episode_rows = 0, []
@@ -116,7 +130,9 @@ def measure(policy, pre, args: TeacherOnPolicyConfig) -> list[dict]:
     try:
         while episode < args.episodes:
             obs = to_tensor_obs({k: env.obs[k] for k in c.input_features})
-            grasped = bool(sim.agent.is_grasping(sim.cube)[0]) if hasattr(sim, "cube") else False
+            if not episode_rows:
+                start_z = float(env.obs[OBS_ENV_STATE][0, 2]) if OBS_ENV_STATE in env.obs else 0.0
+            grasped = holding()
             decision = players.decide(obs)
             lookahead = env.expert_lookahead()
             tau_expert = actions_to_segment(torch.from_numpy(lookahead.actions), obs[OBS_TCP_POSE], c.position_scale)
@@ -133,6 +149,10 @@ def measure(policy, pre, args: TeacherOnPolicyConfig) -> list[dict]:
     return rows
 
 
+def _mean(values: np.ndarray) -> float | None:
+    return round(float(values.mean()), 4) if len(values) else None
+
+
 def summarise(rows: list[dict]) -> dict:
     def stats(selected: list[dict]) -> dict:
         if not selected:
@@ -147,6 +167,10 @@ def summarise(rows: list[dict]) -> dict:
                 "critic_cos_positive": round(float((col("critic_cos") > 0).mean()), 3),
                 "teacher_critic_cos_mean": round(float(col("teacher_critic_cos").mean()), 3),
                 "beta_mean": round(float(col("beta").mean()), 4),
+                # does beta_t fall where the Teacher is wrong? its mean where the Teacher's direction points
+                # toward the expert's plan (cos > 0) and where it points away
+                "beta_mean_teacher_right": _mean(col("beta")[col("teacher_cos") > 0]),
+                "beta_mean_teacher_wrong": _mean(col("beta")[col("teacher_cos") <= 0]),
                 "subgoal_error_m_median": round(float(np.median(col("subgoal_error_m"))), 4)}
 
     groups = {"all": rows,
