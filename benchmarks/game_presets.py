@@ -87,22 +87,8 @@ def main() -> None:
                       f"({time.time() - start:.0f} s)", flush=True)
             runs[f"{preset}_s{seed}"] = summary
 
-    table = {}
-    for preset in args.presets:
-        per_seed = [runs[f"{preset}_s{seed}"] for seed in args.seeds]
-        after = np.array([[r["success_after"]["success_once"], r["success_after"]["success_at_end"]] for r in per_seed])
-        table[preset] = {
-            "description": PRESETS[preset].description,
-            "success_once_after": float(after[:, 0].mean()), "success_once_after_std": float(after[:, 0].std()),
-            "success_at_end_after": float(after[:, 1].mean()), "success_at_end_after_std": float(after[:, 1].std()),
-            "success_once_before": float(np.mean([r["success_before"]["success_once"] for r in per_seed])),
-            "success_once_before_std": float(np.std([r["success_before"]["success_once"] for r in per_seed])),
-            "success_at_end_before": float(np.mean([r["success_before"]["success_at_end"] for r in per_seed])),
-            "beta_mean": per_seed[0]["beta"]["mean"], "queries_used": per_seed[0]["queries"]["used"],
-            "curve": curve(per_seed),
-            "wall_s": float(np.mean([r["wall_s"] for r in per_seed])),
-            "evals": [r["evals"] for r in per_seed],
-        }
+    table = {preset: runs_row([runs[f"{preset}_s{seed}"] for seed in args.seeds], PRESETS[preset].description)
+             for preset in args.presets}
     result = {"task": args.task, "checkpoint": str(args.checkpoint), "env_steps": args.env_steps,
               "num_demos": args.num_demos, "eval_episodes": args.eval_episodes, "eval_seed": args.eval_seed,
               "seeds": args.seeds, "successes_join_demos": args.successes_join_demos,
@@ -117,6 +103,24 @@ def main() -> None:
         beta = "-" if row["beta_mean"] is None else f"{row['beta_mean']:.2f}"
         print(f"{preset:6} {row['success_once_before']:12.0%} {row['success_once_after']:11.0%} "
               f"{row['success_at_end_after']:10.0%} {beta:>6} {row['queries_used']:8d}")
+
+
+def runs_row(per_seed: list[dict], description: str) -> dict:
+    """One row of the results table from the runs' summaries (one per seed): before/after, beta, the curve."""
+    after = np.array([[r["success_after"]["success_once"], r["success_after"]["success_at_end"]] for r in per_seed])
+    betas = [r["beta"]["mean"] for r in per_seed if r["beta"]["mean"] is not None]
+    return {
+        "description": description,
+        "success_once_after": float(after[:, 0].mean()), "success_once_after_std": float(after[:, 0].std()),
+        "success_at_end_after": float(after[:, 1].mean()), "success_at_end_after_std": float(after[:, 1].std()),
+        "success_once_before": float(np.mean([r["success_before"]["success_once"] for r in per_seed])),
+        "success_once_before_std": float(np.std([r["success_before"]["success_once"] for r in per_seed])),
+        "success_at_end_before": float(np.mean([r["success_before"]["success_at_end"] for r in per_seed])),
+        "beta_mean": float(np.mean(betas)) if betas else None, "queries_used": per_seed[0]["queries"]["used"],
+        "curve": curve(per_seed),
+        "wall_s": float(np.mean([r["wall_s"] for r in per_seed])),
+        "evals": [r["evals"] for r in per_seed],
+    }
 
 
 def curve(per_seed: list[dict]) -> dict:

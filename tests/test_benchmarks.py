@@ -134,3 +134,34 @@ def test_teacher_on_policy_scores_a_teacher_that_points_at_the_expert_as_right()
     assert summary["episodes"] == 2 and summary["succeeded"] == 1
     assert summary["failed_episodes"]["teacher_cos_mean"] == -1.0 and summary["before_grasp"]["teacher_cos_mean"] == 1.0
     assert summary["all"]["teacher_cos_positive"] == 0.5 and "teacher_cos_t0.5_mean" in summary["all"]
+
+
+def test_gather_games_reports_mean_and_std_over_seeds_and_names_unfinished_runs(tmp_path, monkeypatch):
+    """Hand-written run summaries (the fields `magic-finetune` writes) -> the curve's mean and std per evaluation
+    point, H1 against the named label, and a label with a missing seed left out by name."""
+    import gather_games
+
+    def summary(seed: int, gain: float) -> dict:
+        evals = [{"env_step": 0, "success_once": 0.3, "success_at_end": 0.2, "n_episodes": 10},
+                 {"env_step": 5003, "success_once": 0.3 + gain * (1 + seed), "success_at_end": 0.3, "n_episodes": 10}]
+        return {"description": "d", "task": "PickCube-v1", "env_steps": 5000, "eval_episodes": 10, "evals": evals,
+                "success_before": evals[0], "success_after": evals[-1], "beta": {"mean": 0.5 if gain else None},
+                "queries": {"used": 0}, "wall_s": 1.0}
+
+    for label, gain in (("a0", 0.1), ("a1", 0.0)):
+        for seed in (0, 1):
+            (tmp_path / f"{label}_s{seed}").mkdir()
+            (tmp_path / f"{label}_s{seed}" / "summary.json").write_text(json.dumps(summary(seed, gain)))
+    (tmp_path / "half_s0").mkdir()
+    (tmp_path / "half_s0" / "summary.json").write_text(json.dumps(summary(0, 0.2)))
+    runs = json.dumps({k: str(tmp_path / f"{k}_s{{seed}}") for k in ("a0", "a1", "half")})
+    monkeypatch.setattr(sys, "argv", ["gather_games.py", f"--runs={runs}", "--seeds=[0,1]", "--name=games",
+                                      "--h1_against=a1", f"--output_dir={tmp_path / 'out'}"])
+    gather_games.main()
+    result = json.loads((tmp_path / "out" / "games.json").read_text())
+    curve = result["presets"]["a0"]["curve"]
+    assert curve["env_step"] == [0, 5000] and curve["success_once_mean"] == pytest.approx([0.3, 0.45])
+    assert curve["success_once_std"] == pytest.approx([0.0, 0.05])
+    assert result["h1"]["a0_at_or_above_a1_everywhere"] and result["h1"]["a1_gain"] == pytest.approx(0.0)
+    assert result["presets"]["a1"]["beta_mean"] is None and result["presets"]["a0"]["beta_mean"] == 0.5
+    assert list(result["missing"]) == ["half"] and (tmp_path / "out" / "games.png").exists()
