@@ -1,0 +1,157 @@
+"""Issue 12's experiment on LIBERO-Object: MAGIC from clean vs noisy demos, offline and in the game (A0 vs A1).
+
+    .venv/bin/python benchmarks/libero_object.py --tasks='[0]' --variants='[clean,noisy_high]' --seeds='[0]' \
+        --presets='[A0,A1]' --env_steps=5000 --eval_freq=2500 --eval_episodes=20
+
+THE DEMOS ARE SCRIPTED STAND-INS for LIBERO's human demos (`magic-collect --task=libero_object/<i>`,
+data/collect_libero.py), degraded by the named variant; the real files work the same way once converted.
+For each task and variant: the dataset (`<work_dir>/task<i>_<variant>`, 50 demos from the suite's init states,
+collected when missing) in MAGIC's layout (`<magic_dir>/task<i>_<variant>`, `magic-convert libero_magic`); per
+seed an offline MAGIC trained on the first `--num_demos` demos (`magic-train`, state-only with the object's
+privileged pose) and evaluated on LIBERO's fresh placements for `--eval_seed`...; then per preset the game from
+that checkpoint (`magic-finetune --env.task=libero_object/<i>`, D_E = the same demos), evaluated on the same
+seeds. A run whose summary exists is reused, so an interrupted benchmark continues and runs can be split over
+processes and gathered by a last call with all of them. Writes `<output_dir>/<name>.json` and `.png`.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_magic.scripts.cli import parse_config, save_config
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+MAGIC_FLAGS = ["--policy.absolute_xy=false", "--policy.state_columns=[6,7]"]  # gripper qpos; the hand in tcp_pose
+
+
+@dataclass
+class LiberoObjectConfig:
+    tasks: list[int] = field(default_factory=lambda: [0])
+    variants: list[str] = field(default_factory=lambda: ["clean", "noisy_high"])
+    seeds: list[int] = field(default_factory=lambda: [0])
+    num_demos: int = 30  # of the 50 collected: init states 0-29 (clean; noisy variants skip failed attempts)
+    steps: int = 3000  # offline optimiser steps
+    presets: list[str] = field(default_factory=lambda: ["A0", "A1"])  # [] : offline only
+    env_steps: int = 5000
+    eval_freq: int = 2500
+    eval_episodes: int = 20
+    eval_seed: int = 1_000_000  # tuning seeds; report on 3_000_000
+    rerun: str = "off"  # "save": a .rrd per game run (beta_t on the env-step timeline)
+    work_dir: Path = REPO_ROOT / "outputs" / "libero"
+    magic_dir: Path = REPO_ROOT / "outputs" / "libero_magic"
+    output_dir: Path = REPO_ROOT / "docs" / "results"
+    name: str = "libero_object_magic"
+
+
+def dataset(args, task: int, variant: str) -> Path:
+    from lerobot_magic.data.collect_libero import collect_libero_object
+    from lerobot_magic.data.convert_libero import to_magic_layout
+
+    raw, magic = args.work_dir / f"task{task}_{variant}", args.magic_dir / f"task{task}_{variant}"
+    if not raw.exists():
+        collect_libero_object(task, 50, raw, f"local/libero_{raw.name}", variant)
+    if not magic.exists():
+        to_magic_layout(raw, magic)
+    return magic
+
+
+def offline(args, task: int, variant: str, seed: int, data: Path) -> tuple[dict, Path]:
+    out = args.magic_dir / f"train_task{task}_{variant}_s{seed}"
+    if not (out / "summary.json").exists():
+        subprocess.run([sys.executable, "-m", "lerobot_magic.scripts.train", f"--dataset_root={data}",
+                        f"--num_demos={args.num_demos}", f"--steps={args.steps}", "--num_threads=1",
+                        f"--task=libero_object/{task}", f"--eval_episodes={args.eval_episodes}",
+                        f"--eval_seed={args.eval_seed}", f"--seed={seed}", f"--output_dir={out}", "--progress=false",
+                        *MAGIC_FLAGS], check=True)
+    return json.loads((out / "summary.json").read_text()), out / "checkpoints" / "last" / "pretrained_model"
+
+
+def game(args, task: int, variant: str, seed: int, preset: str, data: Path, checkpoint: Path) -> dict:
+    from lerobot_magic.game.config import GameConfig, GameEnvConfig, PolicySource
+    from lerobot_magic.game.loop import run_game
+
+    out = args.magic_dir / f"game_task{task}_{variant}_{preset}_s{seed}"
+    if not (out / "summary.json").exists():
+        resume = (out / "checkpoints" / "last").exists()
+        run_game(GameConfig(policy=PolicySource(path=str(checkpoint)), env=GameEnvConfig(task=f"libero_object/{task}"),
+                            dataset_root=data, dataset_repo_id=f"local/{data.name}", num_demos=args.num_demos,
+                            output_dir=out, resume=resume, preset=preset, seed=seed, env_seed=100_000 + 10_000 * seed,
+                            env_steps=args.env_steps, eval_episodes=args.eval_episodes, eval_freq=args.eval_freq,
+                            eval_seed=args.eval_seed, save_freq=args.eval_freq or args.env_steps, log_freq=25,
+                            rerun=args.rerun, progress=False))
+    return json.loads((out / "summary.json").read_text())
+
+
+def main() -> None:
+    from game_presets import runs_row
+
+    args = parse_config(LiberoObjectConfig, "benchmarks/libero_object.py")
+    args.magic_dir.mkdir(parents=True, exist_ok=True)
+    save_config(args, args.magic_dir / f"{args.name}_config.json")
+    result = {"what": "MAGIC on LIBERO-Object from scripted stand-ins for the human demos (clean vs degraded), "
+                      "offline then the game; state-only with the object's privileged pose",
+              "machine": "2 CPU cores, no GPU", "config": json.loads(json.dumps(vars(args), default=str)), "tasks": {}}
+    for task in args.tasks:
+        per_variant = {}
+        for variant in args.variants:
+            data = dataset(args, task, variant)
+            runs = {"offline": [], **{p: [] for p in args.presets}}
+            for seed in args.seeds:
+                summary, checkpoint = offline(args, task, variant, seed, data)
+                runs["offline"].append(summary)
+                for preset in args.presets:
+                    runs[preset].append(game(args, task, variant, seed, preset, data, checkpoint))
+            success = np.array([s["success_once"] for s in runs["offline"]])
+            per_variant[variant] = {
+                "offline_success_once": float(success.mean()), "offline_success_once_std": float(success.std()),
+                "offline_train_s": float(np.mean([s["train_s"] for s in runs["offline"]])),
+                **{preset: runs_row(runs[preset], runs[preset][0]["description"]) for preset in args.presets}}
+            line = f"task {task} {variant}: offline {success.mean():.0%} +- {success.std():.0%}"
+            for preset in args.presets:
+                c = per_variant[variant][preset]["curve"]
+                line += f"; {preset} " + " / ".join(f"{m:.0%}" for m in c["success_once_mean"])
+            print(line, flush=True)
+        result["tasks"][str(task)] = per_variant
+    args.output_dir.mkdir(parents=True, exist_ok=True)
+    out = args.output_dir / f"{args.name}.json"
+    out.write_text(json.dumps(result, indent=2))
+    plot(result, args, args.output_dir / f"{args.name}.png")
+    print(f"wrote {out}")
+
+
+def plot(result: dict, args, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = list(result["tasks"])
+    fig, axes = plt.subplots(1, len(tasks), figsize=(6 * len(tasks), 4.5), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        for variant, row in result["tasks"][task].items():
+            ax.axhline(row["offline_success_once"], ls=":", lw=1, color="k" if variant == "clean" else "r")
+            for preset in args.presets:
+                c = row[preset]["curve"]
+                mean, std = np.array(c["success_once_mean"]), np.array(c["success_once_std"])
+                ax.plot(c["env_step"], mean, "o-" if variant == "clean" else "s--", label=f"{variant} {preset}")
+                ax.fill_between(c["env_step"], mean - std, mean + std, alpha=0.15)
+        ax.set_ylim(0, 1.05)
+        ax.set_xlabel("env step")
+        ax.set_ylabel("success")
+        ax.set_title(f"libero_object/{task} (dotted: offline)")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"MAGIC on LIBERO-Object, scripted stand-in demos, {args.eval_episodes} fresh placements, "
+                 f"seeds {args.seeds}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
