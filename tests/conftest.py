@@ -20,3 +20,14 @@ TINY_POLICY_CLI = [f"--policy.{k}={v}" for k, v in TINY_POLICY.items()]
 def state_dataset_root() -> Path:
     assert (STATE_DATASET / "meta" / "info.json").exists(), f"shipped dataset missing at {STATE_DATASET}"
     return STATE_DATASET
+
+
+@pytest.fixture(scope="module")
+def libero_meshes():
+    """LIBERO's installed meshes (the `[libero]` extra); the test is skipped, naming why, when they are absent."""
+    from lerobot_magic.envs.libero_assets import LiberoAssetsMissing, libero_assets
+
+    try:
+        return libero_assets()
+    except LiberoAssetsMissing as e:
+        pytest.skip(f"LIBERO's meshes are not installed: {e}")

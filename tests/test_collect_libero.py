@@ -8,20 +8,11 @@ import pytest
 import torch
 
 from lerobot_magic.data.convert_libero import EE_TARGET, TCP_POSE, ee_columns
-from lerobot_magic.envs.libero_assets import LiberoAssetsMissing, libero_assets
 from lerobot_magic.experts.variants import VARIANTS
 
 STATE, ENV_STATE, ACTION = "observation.state", "observation.environment_state", "action"
 VECTORS = {STATE: 8, ENV_STATE: 10, ACTION: 7, TCP_POSE: 7, EE_TARGET: 7, "next.reward": 1}
 FLAGS = ("next.success", "next.done")
-
-
-@pytest.fixture(scope="module")
-def assets():
-    try:
-        return libero_assets()
-    except LiberoAssetsMissing as e:
-        pytest.skip(f"LIBERO's meshes are not installed: {e}")
 
 
 def _as_json(value):
@@ -60,7 +51,7 @@ def test_the_state_is_libero_s_ee_states_and_gripper_states():
 
 
 @pytest.mark.timeout(240)
-def test_scripted_clean_and_noisy_demos_in_lerobots_libero_layout(assets, tmp_path):
+def test_scripted_clean_and_noisy_demos_in_lerobots_libero_layout(libero_meshes, tmp_path):
     from lerobot_magic.data.collect_libero import ENV_STATE_NAMES, collect_libero_object
 
     summary = collect_libero_object(0, 2, tmp_path / "clean", "local/clean", progress=False)
@@ -134,7 +125,7 @@ def test_scripted_clean_and_noisy_demos_in_lerobots_libero_layout(assets, tmp_pa
     assert noisy_ep["next.success"][-1] and noisy_ep["next.done"][-1]
 
 
-def test_bad_arguments_are_refused_before_anything_is_built(assets, tmp_path):
+def test_bad_arguments_are_refused_before_anything_is_built(libero_meshes, tmp_path):
     from lerobot_magic.data.collect_libero import collect_libero_object
     from lerobot_magic.scripts.collect import main
 
@@ -158,7 +149,7 @@ def test_bad_arguments_are_refused_before_anything_is_built(assets, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["exists"]
 
 
-def test_a_failure_mid_collection_leaves_nothing_behind(assets, tmp_path, monkeypatch):
+def test_a_failure_mid_collection_leaves_nothing_behind(libero_meshes, tmp_path, monkeypatch):
     """The dataset is staged: an error after one episode has been written leaves neither the root nor the staging
     folder (the env and the episodes are faked here; the writer is the real one)."""
     import lerobot_magic.envs.libero as libero_env

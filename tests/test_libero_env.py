@@ -5,20 +5,11 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_magic.envs.libero_assets import LiberoAssetsMissing, libero_assets
 
 TASK = "libero_object/0"
 
 
-@pytest.fixture(scope="module")
-def assets():
-    try:
-        return libero_assets()
-    except LiberoAssetsMissing as e:
-        pytest.skip(f"LIBERO's meshes are not installed: {e}")
-
-
-def test_a_demos_targets_replayed_in_absolute_mode_repeat_the_demo(assets):
+def test_a_demos_targets_replayed_in_absolute_mode_repeat_the_demo(libero_meshes):
     """The scripted expert's delta commands (relative mode) from init state 0, then the targets `ee_columns` derives
     from them (the goal each command set) sent as absolute OSC goals from the same init state: the hand follows
     the demo to within a few millimetres, and the soup lands in the basket again."""
@@ -63,7 +54,7 @@ def test_a_demos_targets_replayed_in_absolute_mode_repeat_the_demo(assets):
         absolute_command(np.array([0.0, 0.0, np.nan, 0, 0, 0, 1]))
 
 
-def test_the_libero_segment_env_speaks_the_games_interface(assets):
+def test_the_libero_segment_env_speaks_the_games_interface(libero_meshes):
     """Episodes on LIBERO's fresh placement for each seed (the same seed, the same scene); the expert's lookahead is
     undone completely (its own targets, executed afterwards, reach the same state); takeover is the expert, whose
     segments finish the task; the episode's end is reported and the next one starts on the next seed."""
@@ -103,7 +94,7 @@ def test_the_libero_segment_env_speaks_the_games_interface(assets):
         env.close()
 
 
-def test_magic_finetune_plays_on_libero(assets, tmp_path):
+def test_magic_finetune_plays_on_libero(libero_meshes, tmp_path):
     """Scripted demos -> MAGIC's layout -> the game (A0: learned Teacher, coupling) on LIBERO with its evaluation;
     the flags LIBERO cannot honour are refused by name."""
     from lerobot_magic.data.collect_libero import collect_libero_object

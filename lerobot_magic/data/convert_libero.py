@@ -211,14 +211,11 @@ def convert_libero(files: list[str | Path], output: str | Path, repo_id: str | N
             "tasks": [c["task"] for c in contents], "rotated_180": [c["image_convention"] == "opengl" for c in contents]}
 
 
-def add_magic_columns(root: str | Path, output: str | Path, repo_id: str | None = None,
-                      episodes_succeed: bool = True) -> dict:
-    """A LeRobot-format LIBERO dataset (HuggingFaceVLA/libero's layout: 8-D state of ee position, axis-angle
-    and gripper qpos; 7-D OSC actions) -> the same dataset plus magic.tcp_pose and magic.ee_target, derived
-    per episode exactly as `convert_libero` derives them from the hdf5 files; videos copied, not re-encoded.
-    A dataset without rewards gets the sparse success reward on each episode's last frame (LIBERO's human
-    demos all succeed; `episodes_succeed=False` refuses it instead)."""
-    from lerobot_magic.data.convert_robots import _open, _rewrite, _success_rewards
+def _open_lerobot_libero(root, output, already: tuple[str, ...], already_says: str):
+    """Open a LeRobot-format LIBERO dataset for a conversion to `output`: its layout checked, refused when it has
+    any of the features `already`; the per-frame magic.tcp_pose and magic.ee_target derived per episode from the
+    state and the command (`ee_columns`). Returns (root, output, info, source, state, action, tcp_pose, ee_target)."""
+    from lerobot_magic.data.convert_robots import _open
 
     root, output, info, source = _open(root, output)
     features = info["features"]
@@ -226,8 +223,8 @@ def add_magic_columns(root: str | Path, output: str | Path, repo_id: str | None 
         shape = tuple(features.get(key, {}).get("shape", ()))
         if shape != (size,):
             raise ValueError(f"{root}: {key!r} has shape {shape or 'none'}; LeRobot's LIBERO layout has ({size},)")
-    if TCP_POSE in features or EE_TARGET in features:
-        raise ValueError(f"{root}: already has {TCP_POSE!r} / {EE_TARGET!r}: it was converted before")
+    if any(k in features for k in already):
+        raise ValueError(f"{root}: already has {' / '.join(map(repr, already))}: {already_says}")
     columns = source.hf_dataset.with_format("numpy")
     state, action = np.stack(columns["observation.state"]), np.stack(columns["action"])
     episode = np.asarray(columns["episode_index"]).reshape(-1)
@@ -236,13 +233,27 @@ def add_magic_columns(root: str | Path, output: str | Path, repo_id: str | None 
     for e in np.unique(episode):
         rows = np.flatnonzero(episode == e)
         tcp_pose[rows], ee_target[rows] = ee_columns(state[rows, :6], action[rows])
+    return root, output, info, source, state, action, tcp_pose, ee_target
+
+
+def add_magic_columns(root: str | Path, output: str | Path, repo_id: str | None = None,
+                      episodes_succeed: bool = True) -> dict:
+    """A LeRobot-format LIBERO dataset (HuggingFaceVLA/libero's layout: 8-D state of ee position, axis-angle
+    and gripper qpos; 7-D OSC actions) -> the same dataset plus magic.tcp_pose and magic.ee_target, derived
+    per episode exactly as `convert_libero` derives them from the hdf5 files; videos copied, not re-encoded.
+    A dataset without rewards gets the sparse success reward on each episode's last frame (LIBERO's human
+    demos all succeed; `episodes_succeed=False` refuses it instead)."""
+    from lerobot_magic.data.convert_robots import _rewrite, _success_rewards
+
+    root, output, info, source, state, _, tcp_pose, ee_target = _open_lerobot_libero(
+        root, output, (TCP_POSE, EE_TARGET), "it was converted before")
     vector = {"dtype": "float32", "shape": (7,)}
     add = {TCP_POSE: (tcp_pose, {**vector, "names": ["x", "y", "z", "qw", "qx", "qy", "qz"]}),
            EE_TARGET: (ee_target, {**vector, "names": ["x", "y", "z", "roll", "pitch", "yaw", "gripper"]}),
            **_success_rewards(info, source, root, episodes_succeed)}
     _rewrite(source, output, repo_id or f"local/{output.name}", replace={}, add=add,
              info={"source": str(root), "added": sorted(add)})
-    return {"root": str(output), "frames": len(state), "episodes": int(len(np.unique(episode))), "added": sorted(add)}
+    return {"root": str(output), "frames": len(state), "episodes": int(source.meta.total_episodes), "added": sorted(add)}
 
 
 def to_magic_layout(root: str | Path, output: str | Path, repo_id: str | None = None,
@@ -256,26 +267,13 @@ def to_magic_layout(root: str | Path, output: str | Path, repo_id: str | None = 
     meta/magic_collection.json included, so magic-train and
     magic-finetune find the task (`libero_object/<i>`) there. The target and pose are derived per episode from the
     state and the command (`ee_columns`), whether or not the dataset has magic.* columns."""
-    from lerobot_magic.data.convert_robots import _open, _rewrite, _success_rewards
+    from lerobot_magic.data.convert_robots import _rewrite, _success_rewards
     from lerobot_magic.data.recorder import COLLECTION_INFO
     from lerobot_magic.envs.maniskill import OBS_TCP_POSE
 
-    root, output, info, source = _open(root, output)
+    root, output, info, source, state, action, tcp_pose, ee_target = _open_lerobot_libero(
+        root, output, (OBS_TCP_POSE, OSC_ACTION), "it is in MAGIC's layout already")
     features = info["features"]
-    for key, size in (("observation.state", 8), ("action", 7)):
-        shape = tuple(features.get(key, {}).get("shape", ()))
-        if shape != (size,):
-            raise ValueError(f"{root}: {key!r} has shape {shape or 'none'}; LeRobot's LIBERO layout has ({size},)")
-    if OBS_TCP_POSE in features or OSC_ACTION in features:
-        raise ValueError(f"{root}: already has {OBS_TCP_POSE!r} / {OSC_ACTION!r}: it is in MAGIC's layout already")
-    columns = source.hf_dataset.with_format("numpy")
-    state, action = np.stack(columns["observation.state"]), np.stack(columns["action"])
-    episode = np.asarray(columns["episode_index"]).reshape(-1)
-    tcp_pose = np.zeros((len(state), 7), dtype=np.float32)
-    ee_target = np.zeros((len(state), 7), dtype=np.float32)
-    for e in np.unique(episode):  # always from state and command: magic.* columns of an older release may differ
-        rows = np.flatnonzero(episode == e)
-        tcp_pose[rows], ee_target[rows] = ee_columns(state[rows, :6], action[rows])
     vector = {"dtype": "float32", "shape": (7,)}
     _rewrite(source, output, repo_id or f"local/{output.name}",
              replace={"action": (ee_target.astype(np.float32),
@@ -286,4 +284,4 @@ def to_magic_layout(root: str | Path, output: str | Path, repo_id: str | None = 
              info={"source": str(root), "layout": "magic", "action": f"{EE_TARGET} (osc_goal of the command)",
                    OBS_TCP_POSE: TCP_POSE, OSC_ACTION: "the recorded OSC_POSE delta command"},
              keep_meta=(COLLECTION_INFO,), remove=tuple(k for k in (TCP_POSE, EE_TARGET) if k in features))
-    return {"root": str(output), "frames": len(state), "episodes": int(len(np.unique(episode)))}
+    return {"root": str(output), "frames": len(state), "episodes": int(source.meta.total_episodes)}
