@@ -165,3 +165,21 @@ def test_gather_games_reports_mean_and_std_over_seeds_and_names_unfinished_runs(
     assert result["h1"]["a0_at_or_above_a1_everywhere"] and result["h1"]["a1_gain"] == pytest.approx(0.0)
     assert result["presets"]["a1"]["beta_mean"] is None and result["presets"]["a0"]["beta_mean"] == 0.5
     assert list(result["missing"]) == ["half"] and (tmp_path / "out" / "games.png").exists()
+
+
+def test_teacher_on_policy_splits_beta_by_whether_the_teacher_points_right():
+    """beta_t's mean where the Teacher's direction agrees with the oracle's (cos > 0) and where it does not, per
+    group; an empty side is None, not a number."""
+    import teacher_on_policy
+
+    def row(episode, succeeded, teacher_cos, beta):
+        return {"episode": episode, "succeeded": succeeded, "grasped": False, "ranks_expert_higher": True,
+                "teacher_cos": teacher_cos, "critic_cos": 0.0, "teacher_critic_cos": 0.0, "beta": beta,
+                "subgoal_error_m": 0.01}
+
+    rows = [row(0, True, 0.8, 0.9), row(0, True, 0.4, 0.7), row(1, False, -0.5, 0.1), row(1, False, 0.6, 0.5)]
+    summary = teacher_on_policy.summarise(rows)
+    assert summary["all"]["beta_mean_teacher_right"] == pytest.approx(0.7)
+    assert summary["all"]["beta_mean_teacher_wrong"] == pytest.approx(0.1)
+    assert summary["succeeded_episodes"]["beta_mean_teacher_wrong"] is None
+    assert summary["failed_episodes"]["beta_mean_teacher_right"] == pytest.approx(0.5)
