@@ -96,7 +96,8 @@ def main() -> None:
     save_config(args, args.magic_dir / f"{args.name}_config.json")
     result = {"what": "MAGIC on LIBERO-Object from scripted stand-ins for the human demos (clean vs degraded), "
                       "offline then the game; state-only with the object's privileged pose",
-              "machine": "2 CPU cores, no GPU", "config": json.loads(json.dumps(vars(args), default=str)), "tasks": {}}
+              "machine": "2 CPU cores, no GPU", "command": " ".join(["benchmarks/libero_object.py", *sys.argv[1:]]),
+              "config": json.loads(json.dumps(vars(args), default=str)), "tasks": {}}
     for task in args.tasks:
         per_variant = {}
         for variant in args.variants:
@@ -134,6 +135,14 @@ def plot(result: dict, args, path: Path) -> None:
     tasks = list(result["tasks"])
     fig, axes = plt.subplots(1, len(tasks), figsize=(6 * len(tasks), 4.5), squeeze=False)
     for ax, task in zip(axes[0], tasks):
+        if not args.presets:  # offline only: success per variant
+            rows = result["tasks"][task]
+            ax.bar(list(rows), [r["offline_success_once"] for r in rows.values()],
+                   yerr=[r["offline_success_once_std"] for r in rows.values()])
+            ax.set_ylim(0, 1.05)
+            ax.set_ylabel("success (offline MAGIC)")
+            ax.set_title(f"libero_object/{task}, {args.num_demos} demos")
+            continue
         for variant, row in result["tasks"][task].items():
             ax.axhline(row["offline_success_once"], ls=":", lw=1, color="k" if variant == "clean" else "r")
             for preset in args.presets:
