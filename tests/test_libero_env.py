@@ -56,7 +56,8 @@ def test_a_demos_targets_replayed_in_absolute_mode_repeat_the_demo(libero_meshes
 
 def test_the_libero_segment_env_speaks_the_games_interface(libero_meshes):
     """Episodes on LIBERO's fresh placement for each seed (the same seed, the same scene); the expert's lookahead is
-    undone completely (its own targets, executed afterwards, reach the same state); takeover is the expert, whose
+    undone completely (MuJoCo's state and the gripper's integrated command; its own targets, executed afterwards,
+    reach the same state); takeover is the expert, whose
     segments finish the task; the episode's end is reported and the next one starts on the next seed."""
     from lerobot_magic.envs.maniskill import OBS_ENV_STATE, OBS_TCP_POSE
     from lerobot_magic.game.libero_env import LiberoSegmentEnv
@@ -73,9 +74,14 @@ def test_the_libero_segment_env_speaks_the_games_interface(libero_meshes):
         np.testing.assert_allclose(again[OBS_ENV_STATE], first[OBS_ENV_STATE], atol=1e-6)
         inner = env.env._env.env
         before = inner.sim.get_state().flatten()
+        gripper = inner.robots[0].gripper
+        opened = np.array(gripper.current_action, copy=True)
+        gripper.current_action = np.array([0.3, -0.3])  # half closed: the expert's approach would open it
         lookahead = env.expert_lookahead()
         assert lookahead.num_steps[0] == 16 and lookahead.took_over[0] and not lookahead.done[0]
         np.testing.assert_array_equal(inner.sim.get_state().flatten(), before)
+        np.testing.assert_array_equal(gripper.current_action, [0.3, -0.3])  # robosuite integrates it: restored
+        gripper.current_action = opened
         replayed = env.run_segment(lookahead.actions)
         assert not replayed.took_over[0]
         for key in (OBS_TCP_POSE, OBS_ENV_STATE):

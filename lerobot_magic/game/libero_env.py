@@ -5,7 +5,7 @@
 placements LIBERO samples for each seed (`init_states=False`), never from the suite's init states the demos
 started from; success ends an episode (sparse reward 1 on that step, no bootstrap), the step budget truncates it.
 The scripted expert (`LiberoObjectExpert`) can take over a segment or be simulated ahead and undone
-(`expert_lookahead`: MuJoCo's state and robosuite's clock restored), so the oracle Teacher (A4) and DAgger's
+(`expert_lookahead`: MuJoCo's state, robosuite's clock and the gripper's integrated command restored), so the oracle Teacher (A4) and DAgger's
 labels (A9) work here as in ManiSkill. LIBERO has no dense reward: `--env.reward=sparse` only.
 """
 
@@ -116,6 +116,10 @@ class LiberoSegmentEnv:
             raise RuntimeError("expert_lookahead needs LiberoSegmentEnv(with_expert=True)")
         inner = self.env._env.env
         saved = inner.sim.get_state(), inner.timestep, inner.cur_time, inner.done
+        # robosuite's Panda gripper integrates its command (`format_action`: current_action += speed * sign): state
+        # outside MuJoCo's that a lookahead which opens or closes the hand would otherwise leave changed
+        grippers = [robot.gripper for robot in inner.robots]
+        gripper_commands = [np.array(g.current_action, copy=True) for g in grippers]
         expert = copy.deepcopy(self.expert)
         expert.reset()
         try:
@@ -124,6 +128,8 @@ class LiberoSegmentEnv:
             inner.sim.set_state(saved[0])
             inner.sim.forward()
             inner.timestep, inner.cur_time, inner.done = saved[1:]
+            for gripper, command in zip(grippers, gripper_commands):
+                gripper.current_action = command
 
     def human_takeover(self) -> np.ndarray:
         return np.zeros(1, dtype=bool)  # nobody sits at a simulator
