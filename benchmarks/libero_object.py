@@ -11,7 +11,10 @@ seed an offline MAGIC trained on the first `--num_demos` demos (`magic-train`, s
 privileged pose) and evaluated on LIBERO's fresh placements for `--eval_seed`...; then per preset the game from
 that checkpoint (`magic-finetune --env.task=libero_object/<i>`, D_E = the same demos), evaluated on the same
 seeds. A run whose summary exists is reused, so an interrupted benchmark continues and runs can be split over
-processes and gathered by a last call with all of them. Writes `<output_dir>/<name>.json` and `.png`.
+processes and gathered by a last call with all of them. With `--on_policy_episodes=N`, each offline checkpoint is
+also rolled out with an expert lookahead at every decision (benchmarks/teacher_on_policy.py): beta_t where the
+Teacher's direction points toward the expert's plan and where it points away. Writes `<output_dir>/<name>.json`
+and `.png`.
 """
 
 from __future__ import annotations
@@ -43,6 +46,9 @@ class LiberoObjectConfig:
     eval_episodes: int = 20
     eval_seed: int = 1_000_000  # tuning seeds; report on 3_000_000
     rerun: str = "off"  # "save": a .rrd per game run (beta_t on the env-step timeline)
+    # per offline checkpoint: the Teacher, the task critic and beta_t on the Learner's own states, this many episodes
+    # (benchmarks/teacher_on_policy.py, an expert lookahead at every decision); 0: skipped
+    on_policy_episodes: int = 0
     work_dir: Path = REPO_ROOT / "outputs" / "libero"
     magic_dir: Path = REPO_ROOT / "outputs" / "libero_magic"
     output_dir: Path = REPO_ROOT / "docs" / "results"
@@ -70,6 +76,34 @@ def offline(args, task: int, variant: str, seed: int, data: Path) -> tuple[dict,
                         f"--eval_seed={args.eval_seed}", f"--seed={seed}", f"--output_dir={out}", "--progress=false",
                         *MAGIC_FLAGS], check=True)
     return json.loads((out / "summary.json").read_text()), out / "checkpoints" / "last" / "pretrained_model"
+
+
+def on_policy(args, task: int, variant: str, seed: int, checkpoint: Path) -> dict:
+    """benchmarks/teacher_on_policy.py's summary for one offline checkpoint, on the evaluation's seeds."""
+    name = f"on_policy_task{task}_{variant}_s{seed}"
+    out = args.magic_dir / f"{name}.json"
+    if not out.exists():
+        subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "teacher_on_policy.py"),
+                        f"--checkpoints=[{checkpoint}]", f"--task=libero_object/{task}",
+                        f"--episodes={args.on_policy_episodes}", f"--seed={args.eval_seed}",
+                        f"--output_dir={args.magic_dir}", f"--name={name}", "--progress=false"], check=True)
+    return json.loads(out.read_text())["checkpoints"][str(checkpoint)]["summary"]
+
+
+ON_POLICY_KEYS = ("beta_mean", "beta_mean_teacher_right", "beta_mean_teacher_wrong", "teacher_cos_mean",
+                  "teacher_cos_positive", "critic_cos_mean", "ranks_expert_higher")
+
+
+def on_policy_row(summaries: list[dict]) -> dict:
+    """Mean +- std over seeds of what decides the coupling, over all decisions: beta_t where the Teacher's direction
+    points toward the expert's plan and where it points away, how often it does, and the critic's agreement."""
+    row = {"episodes": int(sum(s["episodes"] for s in summaries)), "succeeded": int(sum(s["succeeded"] for s in summaries)),
+           "decisions": int(sum(s["all"]["decisions"] for s in summaries))}
+    for key in ON_POLICY_KEYS:
+        values = [s["all"][key] for s in summaries if s["all"].get(key) is not None]
+        row[key] = float(np.mean(values)) if values else None
+        row[f"{key}_std"] = float(np.std(values)) if values else None
+    return row
 
 
 def game(args, task: int, variant: str, seed: int, preset: str, data: Path, checkpoint: Path) -> dict:
@@ -102,18 +136,25 @@ def main() -> None:
         per_variant = {}
         for variant in args.variants:
             data = dataset(args, task, variant)
-            runs = {"offline": [], **{p: [] for p in args.presets}}
+            runs = {"offline": [], "on_policy": [], **{p: [] for p in args.presets}}
             for seed in args.seeds:
                 summary, checkpoint = offline(args, task, variant, seed, data)
                 runs["offline"].append(summary)
+                if args.on_policy_episodes:
+                    runs["on_policy"].append(on_policy(args, task, variant, seed, checkpoint))
                 for preset in args.presets:
                     runs[preset].append(game(args, task, variant, seed, preset, data, checkpoint))
             success = np.array([s["success_once"] for s in runs["offline"]])
             per_variant[variant] = {
                 "offline_success_once": float(success.mean()), "offline_success_once_std": float(success.std()),
                 "offline_train_s": float(np.mean([s["train_s"] for s in runs["offline"]])),
+                **({"teacher_on_policy": on_policy_row(runs["on_policy"])} if runs["on_policy"] else {}),
                 **{preset: runs_row(runs[preset], runs[preset][0]["description"]) for preset in args.presets}}
             line = f"task {task} {variant}: offline {success.mean():.0%} +- {success.std():.0%}"
+            if runs["on_policy"]:
+                b = per_variant[variant]["teacher_on_policy"]
+                line += (f"; beta_t {b['beta_mean']:.3f} (Teacher right {b['beta_mean_teacher_right']}, "
+                         f"wrong {b['beta_mean_teacher_wrong']}; right in {b['teacher_cos_positive']:.0%})")
             for preset in args.presets:
                 c = per_variant[variant][preset]["curve"]
                 line += f"; {preset} " + " / ".join(f"{m:.0%}" for m in c["success_once_mean"])
@@ -133,7 +174,20 @@ def plot(result: dict, args, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     tasks = list(result["tasks"])
-    fig, axes = plt.subplots(1, len(tasks), figsize=(6 * len(tasks), 4.5), squeeze=False)
+    with_beta = any("teacher_on_policy" in row for t in tasks for row in result["tasks"][t].values())
+    fig, axes = plt.subplots(1 + with_beta, len(tasks), figsize=(6 * len(tasks), 4.5 * (1 + with_beta)), squeeze=False)
+    if with_beta:  # beta_t where the Teacher's direction is right / wrong, per variant
+        for ax, task in zip(axes[1], tasks):
+            rows = {v: r["teacher_on_policy"] for v, r in result["tasks"][task].items() if "teacher_on_policy" in r}
+            x = np.arange(len(rows))
+            for offset, side in ((-0.2, "right"), (0.2, "wrong")):
+                key = f"beta_mean_teacher_{side}"
+                ax.bar(x + offset, [r[key] or 0.0 for r in rows.values()], 0.4,
+                       yerr=[r[f"{key}_std"] or 0.0 for r in rows.values()], label=f"Teacher {side}")
+            ax.set_xticks(x, [f"{v}\n(right in {r['teacher_cos_positive']:.0%})" for v, r in rows.items()])
+            ax.set_ylabel("beta_t on the Learner's states")
+            ax.set_title(f"libero_object/{task}: does beta_t fall where the Teacher is wrong?")
+            ax.legend(fontsize=8)
     for ax, task in zip(axes[0], tasks):
         if not args.presets:  # offline only: success per variant
             rows = result["tasks"][task]

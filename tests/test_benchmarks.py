@@ -183,3 +183,20 @@ def test_teacher_on_policy_splits_beta_by_whether_the_teacher_points_right():
     assert summary["all"]["beta_mean_teacher_wrong"] == pytest.approx(0.1)
     assert summary["succeeded_episodes"]["beta_mean_teacher_wrong"] is None
     assert summary["failed_episodes"]["beta_mean_teacher_right"] == pytest.approx(0.5)
+
+
+def test_libero_harness_averages_beta_where_the_teacher_is_right_and_wrong_over_seeds():
+    """The LIBERO harness's coupling row: per-seed teacher_on_policy summaries averaged, a side no seed saw is None."""
+    import libero_object
+
+    def summary(beta_right, beta_wrong, right_share):
+        return {"episodes": 2, "succeeded": 1, "all": {
+            "decisions": 10, "beta_mean": 0.5, "beta_mean_teacher_right": beta_right,
+            "beta_mean_teacher_wrong": beta_wrong, "teacher_cos_mean": 0.1, "teacher_cos_positive": right_share,
+            "critic_cos_mean": 0.0, "ranks_expert_higher": 0.5}}
+
+    row = libero_object.on_policy_row([summary(0.6, 0.2, 0.7), summary(0.8, None, 1.0)])
+    assert row["episodes"] == 4 and row["succeeded"] == 2 and row["decisions"] == 20
+    assert row["beta_mean_teacher_right"] == pytest.approx(0.7) and row["beta_mean_teacher_right_std"] == pytest.approx(0.1)
+    assert row["beta_mean_teacher_wrong"] == pytest.approx(0.2) and row["teacher_cos_positive"] == pytest.approx(0.85)
+    assert libero_object.on_policy_row([summary(0.6, None, 1.0)])["beta_mean_teacher_wrong"] is None
