@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_magic.game.presets import PRESETS
 from lerobot_magic.scripts.cli import parse_config, save_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -49,6 +50,9 @@ class LiberoObjectConfig:
     # per offline checkpoint: the Teacher, the task critic and beta_t on the Learner's own states, this many episodes
     # (benchmarks/teacher_on_policy.py, an expert lookahead at every decision); 0: skipped
     on_policy_episodes: int = 0
+    # variants whose offline Teacher is put, frozen, into the clean Learner of the same seed (row
+    # "clean+<variant>_teacher"): the Learner and D_E stay clean, only the Teacher is wrong; games keep it frozen
+    bad_teachers: list[str] = field(default_factory=list)
     work_dir: Path = REPO_ROOT / "outputs" / "libero"
     magic_dir: Path = REPO_ROOT / "outputs" / "libero_magic"
     output_dir: Path = REPO_ROOT / "docs" / "results"
@@ -106,34 +110,69 @@ def on_policy_row(summaries: list[dict]) -> dict:
     return row
 
 
-def game(args, task: int, variant: str, seed: int, preset: str, data: Path, checkpoint: Path) -> dict:
+def transplanted(args, task: int, bad: str, seed: int, learner: Path, teacher: Path) -> Path:
+    """The clean Learner's checkpoint with the `bad` variant's Teacher (benchmarks/transplant_teacher.py)."""
+    out = args.magic_dir / f"ckpt_task{task}_clean+{bad}_teacher_s{seed}"
+    if not out.exists():
+        subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "transplant_teacher.py"), f"--learner={learner}",
+                        f"--teacher={teacher}", f"--output={out}"], check=True)
+    return out
+
+
+def game(args, task: int, row: str, seed: int, preset: str, data: Path, checkpoint: Path,
+         teacher_lr: float | None = None) -> dict:
     from lerobot_magic.game.config import GameConfig, GameEnvConfig, PolicySource
     from lerobot_magic.game.loop import run_game
 
-    out = args.magic_dir / f"game_task{task}_{variant}_{preset}_s{seed}"
+    out = args.magic_dir / f"game_task{task}_{row}_{preset}_s{seed}"
     if not (out / "summary.json").exists():
         resume = (out / "checkpoints" / "last").exists()
+        frozen = {} if teacher_lr is None else {"teacher_lr": teacher_lr}
         run_game(GameConfig(policy=PolicySource(path=str(checkpoint)), env=GameEnvConfig(task=f"libero_object/{task}"),
                             dataset_root=data, dataset_repo_id=f"local/{data.name}", num_demos=args.num_demos,
                             output_dir=out, resume=resume, preset=preset, seed=seed, env_seed=100_000 + 10_000 * seed,
                             env_steps=args.env_steps, eval_episodes=args.eval_episodes, eval_freq=args.eval_freq,
                             eval_seed=args.eval_seed, save_freq=args.eval_freq or args.env_steps, log_freq=25,
-                            rerun=args.rerun, progress=False))
+                            rerun=args.rerun, progress=False, **frozen))
     return json.loads((out / "summary.json").read_text())
 
 
-def main() -> None:
+def summarise_row(args, runs: dict) -> dict:
+    """One results row: offline success, the coupling on the Learner's states, each preset's game, over seeds."""
     from game_presets import runs_row
 
+    success = np.array([s["success_once"] for s in runs["offline"]])
+    return {"offline_success_once": float(success.mean()), "offline_success_once_std": float(success.std()),
+            "offline_train_s": float(np.mean([s["train_s"] for s in runs["offline"]])),
+            **({"teacher_on_policy": on_policy_row(runs["on_policy"])} if runs["on_policy"] else {}),
+            **{preset: runs_row(runs[preset], runs[preset][0]["description"]) for preset in args.presets}}
+
+
+def report_line(args, task: int, name: str, row: dict) -> str:
+    line = f"task {task} {name}: offline {row['offline_success_once']:.0%} +- {row['offline_success_once_std']:.0%}"
+    if "teacher_on_policy" in row:
+        b = row["teacher_on_policy"]
+        line += (f"; beta_t {b['beta_mean']:.3f} (Teacher right {b['beta_mean_teacher_right']}, "
+                 f"wrong {b['beta_mean_teacher_wrong']}; right in {b['teacher_cos_positive']:.0%})")
+    for preset in args.presets:
+        line += f"; {preset} " + " / ".join(f"{m:.0%}" for m in row[preset]["curve"]["success_once_mean"])
+    return line
+
+
+def main() -> None:
     args = parse_config(LiberoObjectConfig, "benchmarks/libero_object.py")
+    run(args, " ".join(["benchmarks/libero_object.py", *sys.argv[1:]]))
+
+
+def run(args: LiberoObjectConfig, command: str) -> dict:
     args.magic_dir.mkdir(parents=True, exist_ok=True)
     save_config(args, args.magic_dir / f"{args.name}_config.json")
     result = {"what": "MAGIC on LIBERO-Object from scripted stand-ins for the human demos (clean vs degraded), "
                       "offline then the game; state-only with the object's privileged pose",
-              "machine": "2 CPU cores, no GPU", "command": " ".join(["benchmarks/libero_object.py", *sys.argv[1:]]),
+              "machine": "2 CPU cores, no GPU", "command": command,
               "config": json.loads(json.dumps(vars(args), default=str)), "tasks": {}}
     for task in args.tasks:
-        per_variant = {}
+        per_row = {}
         for variant in args.variants:
             data = dataset(args, task, variant)
             runs = {"offline": [], "on_policy": [], **{p: [] for p in args.presets}}
@@ -144,27 +183,32 @@ def main() -> None:
                     runs["on_policy"].append(on_policy(args, task, variant, seed, checkpoint))
                 for preset in args.presets:
                     runs[preset].append(game(args, task, variant, seed, preset, data, checkpoint))
-            success = np.array([s["success_once"] for s in runs["offline"]])
-            per_variant[variant] = {
-                "offline_success_once": float(success.mean()), "offline_success_once_std": float(success.std()),
-                "offline_train_s": float(np.mean([s["train_s"] for s in runs["offline"]])),
-                **({"teacher_on_policy": on_policy_row(runs["on_policy"])} if runs["on_policy"] else {}),
-                **{preset: runs_row(runs[preset], runs[preset][0]["description"]) for preset in args.presets}}
-            line = f"task {task} {variant}: offline {success.mean():.0%} +- {success.std():.0%}"
-            if runs["on_policy"]:
-                b = per_variant[variant]["teacher_on_policy"]
-                line += (f"; beta_t {b['beta_mean']:.3f} (Teacher right {b['beta_mean_teacher_right']}, "
-                         f"wrong {b['beta_mean_teacher_wrong']}; right in {b['teacher_cos_positive']:.0%})")
-            for preset in args.presets:
-                c = per_variant[variant][preset]["curve"]
-                line += f"; {preset} " + " / ".join(f"{m:.0%}" for m in c["success_once_mean"])
-            print(line, flush=True)
-        result["tasks"][str(task)] = per_variant
+            per_row[variant] = summarise_row(args, runs)
+            print(report_line(args, task, variant, per_row[variant]), flush=True)
+        for bad in args.bad_teachers:
+            name, clean = f"clean+{bad}_teacher", dataset(args, task, "clean")
+            runs = {"offline": [], "on_policy": [], **{p: [] for p in args.presets}}
+            for seed in args.seeds:
+                summary, learner = offline(args, task, "clean", seed, clean)
+                _, teacher = offline(args, task, bad, seed, dataset(args, task, bad))
+                checkpoint = transplanted(args, task, bad, seed, learner, teacher)
+                runs["offline"].append(summary)  # the Learner is the clean one
+                if args.on_policy_episodes:
+                    runs["on_policy"].append(on_policy(args, task, name, seed, checkpoint))
+                for preset in args.presets:  # a game without a Teacher is the clean row's own game
+                    no_teacher = PRESETS[preset].game.get("teacher") == "none"
+                    runs[preset].append(game(args, task, "clean", seed, preset, clean, learner) if no_teacher else
+                                        game(args, task, name, seed, preset, clean, checkpoint, teacher_lr=0.0))
+            per_row[name] = {"learner": "clean", "teacher": bad, "teacher_frozen_in_games": True,
+                             **summarise_row(args, runs)}
+            print(report_line(args, task, name, per_row[name]), flush=True)
+        result["tasks"][str(task)] = per_row
     args.output_dir.mkdir(parents=True, exist_ok=True)
     out = args.output_dir / f"{args.name}.json"
     out.write_text(json.dumps(result, indent=2))
     plot(result, args, args.output_dir / f"{args.name}.png")
     print(f"wrote {out}")
+    return result
 
 
 def plot(result: dict, args, path: Path) -> None:

@@ -200,3 +200,35 @@ def test_libero_harness_averages_beta_where_the_teacher_is_right_and_wrong_over_
     assert row["beta_mean_teacher_right"] == pytest.approx(0.7) and row["beta_mean_teacher_right_std"] == pytest.approx(0.1)
     assert row["beta_mean_teacher_wrong"] == pytest.approx(0.2) and row["teacher_cos_positive"] == pytest.approx(0.85)
     assert libero_object.on_policy_row([summary(0.6, None, 1.0)])["beta_mean_teacher_wrong"] is None
+
+
+def test_libero_harness_freezes_a_transplanted_bad_teacher_and_shares_the_no_teacher_game(tmp_path, monkeypatch):
+    """A bad-Teacher row: the clean Learner with the variant's Teacher, frozen in its games (teacher_lr 0); the
+    game without a Teacher is the clean row's own run, not a second one. The steps are recorded, not run."""
+    import libero_object
+
+    calls = []
+
+    def fake_offline(args, task, variant, seed, data):
+        return {"success_once": 1.0, "train_s": 1.0}, tmp_path / f"offline_{variant}_s{seed}"
+
+    def fake_game(args, task, row, seed, preset, data, checkpoint, teacher_lr=None):
+        calls.append((row, preset, Path(checkpoint).name, teacher_lr))
+        return {"description": preset, "success_after": {"success_once": 1.0, "success_at_end": 1.0},
+                "success_before": {"success_once": 1.0, "success_at_end": 1.0}, "beta": {"mean": None},
+                "queries": {"used": 0}, "wall_s": 1.0, "evals": [{"env_step": 0, "success_once": 1.0}]}
+
+    monkeypatch.setattr(libero_object, "dataset", lambda args, task, variant: tmp_path / f"data_{variant}")
+    monkeypatch.setattr(libero_object, "offline", fake_offline)
+    monkeypatch.setattr(libero_object, "game", fake_game)
+    monkeypatch.setattr(libero_object, "transplanted",
+                        lambda args, task, bad, seed, learner, teacher: tmp_path / f"{learner.name}+{teacher.name}")
+    args = libero_object.LiberoObjectConfig(variants=["clean"], bad_teachers=["adversarial"], presets=["A0_dir", "A1"],
+                                            magic_dir=tmp_path / "runs", output_dir=tmp_path / "results", name="t")
+    result = libero_object.run(args, "test")
+    assert ("clean+adversarial_teacher", "A0_dir", "offline_clean_s0+offline_adversarial_s0", 0.0) in calls
+    assert calls.count(("clean", "A1", "offline_clean_s0", None)) == 2  # the clean row's, reused by the bad row
+    assert ("clean", "A0_dir", "offline_clean_s0", None) in calls  # a clean Teacher keeps learning
+    row = result["tasks"]["0"]["clean+adversarial_teacher"]
+    assert row["learner"] == "clean" and row["teacher"] == "adversarial" and "A1" in row
+    assert (tmp_path / "results" / "t.png").exists()
