@@ -53,10 +53,20 @@ class LiberoObjectConfig:
     # variants whose offline Teacher is put, frozen, into the clean Learner of the same seed (row
     # "clean+<variant>_teacher"): the Learner and D_E stay clean, only the Teacher is wrong; games keep it frozen
     bad_teachers: list[str] = field(default_factory=list)
+    gather_only: bool = False  # start nothing: report the runs that exist and list what is missing
     work_dir: Path = REPO_ROOT / "outputs" / "libero"
     magic_dir: Path = REPO_ROOT / "outputs" / "libero_magic"
     output_dir: Path = REPO_ROOT / "docs" / "results"
     name: str = "libero_object_magic"
+
+
+class Missing(Exception):
+    """A run --gather_only would have had to start."""
+
+
+def start(args, what: Path) -> None:
+    if args.gather_only:
+        raise Missing(str(what))
 
 
 def dataset(args, task: int, variant: str) -> Path:
@@ -65,6 +75,7 @@ def dataset(args, task: int, variant: str) -> Path:
 
     raw, magic = args.work_dir / f"task{task}_{variant}", args.magic_dir / f"task{task}_{variant}"
     if not raw.exists():
+        start(args, raw)
         collect_libero_object(task, 50, raw, f"local/libero_{raw.name}", variant)
     if not magic.exists():
         to_magic_layout(raw, magic)
@@ -74,6 +85,7 @@ def dataset(args, task: int, variant: str) -> Path:
 def offline(args, task: int, variant: str, seed: int, data: Path) -> tuple[dict, Path]:
     out = args.magic_dir / f"train_task{task}_{variant}_s{seed}"
     if not (out / "summary.json").exists():
+        start(args, out)
         subprocess.run([sys.executable, "-m", "lerobot_magic.scripts.train", f"--dataset_root={data}",
                         f"--num_demos={args.num_demos}", f"--steps={args.steps}", "--num_threads=1",
                         f"--task=libero_object/{task}", f"--eval_episodes={args.eval_episodes}",
@@ -87,6 +99,7 @@ def on_policy(args, task: int, variant: str, seed: int, checkpoint: Path) -> dic
     name = f"on_policy_task{task}_{variant}_s{seed}"
     out = args.magic_dir / f"{name}.json"
     if not out.exists():
+        start(args, out)
         subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "teacher_on_policy.py"),
                         f"--checkpoints=[{checkpoint}]", f"--task=libero_object/{task}",
                         f"--episodes={args.on_policy_episodes}", f"--seed={args.eval_seed}",
@@ -114,6 +127,7 @@ def transplanted(args, task: int, bad: str, seed: int, learner: Path, teacher: P
     """The clean Learner's checkpoint with the `bad` variant's Teacher (benchmarks/transplant_teacher.py)."""
     out = args.magic_dir / f"ckpt_task{task}_clean+{bad}_teacher_s{seed}"
     if not out.exists():
+        start(args, out)
         subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "transplant_teacher.py"), f"--learner={learner}",
                         f"--teacher={teacher}", f"--output={out}"], check=True)
     return out
@@ -126,6 +140,7 @@ def game(args, task: int, row: str, seed: int, preset: str, data: Path, checkpoi
 
     out = args.magic_dir / f"game_task{task}_{row}_{preset}_s{seed}"
     if not (out / "summary.json").exists():
+        start(args, out)
         resume = (out / "checkpoints" / "last").exists()
         frozen = {} if teacher_lr is None else {"teacher_lr": teacher_lr}
         run_game(GameConfig(policy=PolicySource(path=str(checkpoint)), env=GameEnvConfig(task=f"libero_object/{task}"),
@@ -137,6 +152,34 @@ def game(args, task: int, row: str, seed: int, preset: str, data: Path, checkpoi
     return json.loads((out / "summary.json").read_text())
 
 
+def measure_row(args, task: int, name: str, per_seed, missing: list[str]) -> dict | None:
+    """One row over `args.seeds`: `per_seed(seed)` -> (offline summary, checkpoint, play(preset) -> game summary).
+    With --gather_only a step whose run is absent is left out (the row without an offline run, a preset or the
+    on-policy figures without one of their seeds) and named in `missing`."""
+    runs, plays = {"offline": [], "on_policy": []}, []
+    try:
+        for seed in args.seeds:
+            summary, checkpoint, play = per_seed(seed)
+            runs["offline"].append(summary)
+            plays.append((seed, checkpoint, play))
+        if args.on_policy_episodes:
+            try:
+                runs["on_policy"] = [on_policy(args, task, name, seed, ckpt) for seed, ckpt, _ in plays]
+            except Missing as m:
+                missing.append(str(m))
+        for preset in args.presets:
+            try:
+                runs[preset] = [play(preset) for _, _, play in plays]
+            except Missing as m:
+                missing.append(str(m))
+    except Missing as m:
+        missing.append(str(m))
+        return None
+    row = summarise_row(args, runs)
+    print(report_line(args, task, name, row), flush=True)
+    return row
+
+
 def summarise_row(args, runs: dict) -> dict:
     """One results row: offline success, the coupling on the Learner's states, each preset's game, over seeds."""
     from game_presets import runs_row
@@ -145,7 +188,8 @@ def summarise_row(args, runs: dict) -> dict:
     return {"offline_success_once": float(success.mean()), "offline_success_once_std": float(success.std()),
             "offline_train_s": float(np.mean([s["train_s"] for s in runs["offline"]])),
             **({"teacher_on_policy": on_policy_row(runs["on_policy"])} if runs["on_policy"] else {}),
-            **{preset: runs_row(runs[preset], runs[preset][0]["description"]) for preset in args.presets}}
+            **{preset: runs_row(runs[preset], runs[preset][0]["description"]) for preset in args.presets
+               if preset in runs}}
 
 
 def report_line(args, task: int, name: str, row: dict) -> str:
@@ -154,7 +198,7 @@ def report_line(args, task: int, name: str, row: dict) -> str:
         b = row["teacher_on_policy"]
         line += (f"; beta_t {b['beta_mean']:.3f} (Teacher right {b['beta_mean_teacher_right']}, "
                  f"wrong {b['beta_mean_teacher_wrong']}; right in {b['teacher_cos_positive']:.0%})")
-    for preset in args.presets:
+    for preset in (p for p in args.presets if p in row):
         line += f"; {preset} " + " / ".join(f"{m:.0%}" for m in row[preset]["curve"]["success_once_mean"])
     return line
 
@@ -171,38 +215,37 @@ def run(args: LiberoObjectConfig, command: str) -> dict:
                       "offline then the game; state-only with the object's privileged pose",
               "machine": "2 CPU cores, no GPU", "command": command,
               "config": json.loads(json.dumps(vars(args), default=str)), "tasks": {}}
+    missing: list[str] = []
     for task in args.tasks:
         per_row = {}
         for variant in args.variants:
-            data = dataset(args, task, variant)
-            runs = {"offline": [], "on_policy": [], **{p: [] for p in args.presets}}
-            for seed in args.seeds:
+            def per_seed(seed, variant=variant):
+                data = dataset(args, task, variant)
                 summary, checkpoint = offline(args, task, variant, seed, data)
-                runs["offline"].append(summary)
-                if args.on_policy_episodes:
-                    runs["on_policy"].append(on_policy(args, task, variant, seed, checkpoint))
-                for preset in args.presets:
-                    runs[preset].append(game(args, task, variant, seed, preset, data, checkpoint))
-            per_row[variant] = summarise_row(args, runs)
-            print(report_line(args, task, variant, per_row[variant]), flush=True)
+                return summary, checkpoint, lambda preset: game(args, task, variant, seed, preset, data, checkpoint)
+
+            row = measure_row(args, task, variant, per_seed, missing)
+            if row is not None:
+                per_row[variant] = row
         for bad in args.bad_teachers:
-            name, clean = f"clean+{bad}_teacher", dataset(args, task, "clean")
-            runs = {"offline": [], "on_policy": [], **{p: [] for p in args.presets}}
-            for seed in args.seeds:
-                summary, learner = offline(args, task, "clean", seed, clean)
+            def per_seed(seed, bad=bad, name=f"clean+{bad}_teacher"):
+                clean = dataset(args, task, "clean")
+                summary, learner = offline(args, task, "clean", seed, clean)  # the row's Learner is the clean one
                 _, teacher = offline(args, task, bad, seed, dataset(args, task, bad))
                 checkpoint = transplanted(args, task, bad, seed, learner, teacher)
-                runs["offline"].append(summary)  # the Learner is the clean one
-                if args.on_policy_episodes:
-                    runs["on_policy"].append(on_policy(args, task, name, seed, checkpoint))
-                for preset in args.presets:  # a game without a Teacher is the clean row's own game
-                    no_teacher = PRESETS[preset].game.get("teacher") == "none"
-                    runs[preset].append(game(args, task, "clean", seed, preset, clean, learner) if no_teacher else
-                                        game(args, task, name, seed, preset, clean, checkpoint, teacher_lr=0.0))
-            per_row[name] = {"learner": "clean", "teacher": bad, "teacher_frozen_in_games": True,
-                             **summarise_row(args, runs)}
-            print(report_line(args, task, name, per_row[name]), flush=True)
+
+                def play(preset):  # a game without a Teacher is the clean row's own game
+                    if PRESETS[preset].game.get("teacher") == "none":
+                        return game(args, task, "clean", seed, preset, clean, learner)
+                    return game(args, task, name, seed, preset, clean, checkpoint, teacher_lr=0.0)
+                return summary, checkpoint, play
+
+            row = measure_row(args, task, f"clean+{bad}_teacher", per_seed, missing)
+            if row is not None:
+                per_row[f"clean+{bad}_teacher"] = {"learner": "clean", "teacher": bad, "teacher_frozen_in_games": True,
+                                                   **row}
         result["tasks"][str(task)] = per_row
+    result["missing"] = missing
     args.output_dir.mkdir(parents=True, exist_ok=True)
     out = args.output_dir / f"{args.name}.json"
     out.write_text(json.dumps(result, indent=2))
@@ -241,18 +284,22 @@ def plot(result: dict, args, path: Path) -> None:
             ax.set_ylabel("success (offline MAGIC)")
             ax.set_title(f"libero_object/{task}, {args.num_demos} demos")
             continue
-        for variant, row in result["tasks"][task].items():
+        styles = ("o-", "s--", "^:", "d-.")  # one per row; one colour per preset
+        for i, (variant, row) in enumerate(result["tasks"][task].items()):
             ax.axhline(row["offline_success_once"], ls=":", lw=1, color="k" if variant == "clean" else "r")
-            for preset in args.presets:
+            for j, preset in enumerate(args.presets):
+                if preset not in row:
+                    continue
                 c = row[preset]["curve"]
                 mean, std = np.array(c["success_once_mean"]), np.array(c["success_once_std"])
-                ax.plot(c["env_step"], mean, "o-" if variant == "clean" else "s--", label=f"{variant} {preset}")
-                ax.fill_between(c["env_step"], mean - std, mean + std, alpha=0.15)
+                ax.plot(c["env_step"], mean, styles[i % len(styles)], color=f"C{j}", label=f"{variant} {preset}")
+                ax.fill_between(c["env_step"], mean - std, mean + std, color=f"C{j}", alpha=0.1)
         ax.set_ylim(0, 1.05)
         ax.set_xlabel("env step")
         ax.set_ylabel("success")
         ax.set_title(f"libero_object/{task} (dotted: offline)")
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
     fig.suptitle(f"MAGIC on LIBERO-Object, scripted stand-in demos, {args.eval_episodes} fresh placements, "
                  f"seeds {args.seeds}")
     fig.tight_layout()

@@ -232,3 +232,23 @@ def test_libero_harness_freezes_a_transplanted_bad_teacher_and_shares_the_no_tea
     row = result["tasks"]["0"]["clean+adversarial_teacher"]
     assert row["learner"] == "clean" and row["teacher"] == "adversarial" and "A1" in row
     assert (tmp_path / "results" / "t.png").exists()
+
+
+def test_libero_harness_gather_only_reports_what_exists_and_names_what_is_missing(tmp_path):
+    """--gather_only starts nothing: a row without its offline run is left out, a preset without its game too,
+    and each absent run is named."""
+    import libero_object
+
+    runs = tmp_path / "runs"
+    for variant in ("clean", "noisy_high"):
+        (tmp_path / "raw" / f"task0_{variant}").mkdir(parents=True)
+        (runs / f"task0_{variant}").mkdir(parents=True)
+    (runs / "train_task0_clean_s0").mkdir()
+    (runs / "train_task0_clean_s0" / "summary.json").write_text(json.dumps({"success_once": 0.9, "train_s": 5.0}))
+    args = libero_object.LiberoObjectConfig(variants=["clean", "noisy_high"], presets=["A1"], gather_only=True,
+                                            work_dir=tmp_path / "raw", magic_dir=runs,
+                                            output_dir=tmp_path / "results", name="g")
+    result = libero_object.run(args, "test")
+    assert list(result["tasks"]["0"]) == ["clean"] and "A1" not in result["tasks"]["0"]["clean"]
+    assert result["tasks"]["0"]["clean"]["offline_success_once"] == pytest.approx(0.9)
+    assert sorted(Path(m).name for m in result["missing"]) == ["game_task0_clean_A1_s0", "train_task0_noisy_high_s0"]
