@@ -57,7 +57,7 @@ def test_a_demos_targets_replayed_in_absolute_mode_repeat_the_demo(libero_meshes
 def test_the_libero_segment_env_speaks_the_games_interface(libero_meshes):
     """Episodes on LIBERO's fresh placement for each seed (the same seed, the same scene); the expert's lookahead is
     undone completely (MuJoCo's state and the gripper's integrated command; its own targets, executed afterwards,
-    reach the same state); takeover is the expert, whose
+    reach the same state); a lookahead from a held object carries it on; takeover is the expert, whose
     segments finish the task; the episode's end is reported and the next one starts on the next seed."""
     from lerobot_magic.envs.maniskill import OBS_ENV_STATE, OBS_TCP_POSE
     from lerobot_magic.game.libero_env import LiberoSegmentEnv
@@ -88,6 +88,16 @@ def test_the_libero_segment_env_speaks_the_games_interface(libero_meshes):
             np.testing.assert_allclose(replayed.next_obs[key], lookahead.next_obs[key], atol=1e-5, err_msg=key)
         short = env.run_segment(lookahead.actions, max_steps=5)
         assert short.num_steps[0] == 5 and env.episode_steps == 21
+        rest_z = float(first[OBS_ENV_STATE][0, 2])
+        for _ in range(10):  # the expert until it has lifted the object
+            lifted = env.run_segment(lookahead.actions, takeover=np.array([True]), max_steps=8)
+            if lifted.next_obs[OBS_ENV_STATE][0, 2] > rest_z + 0.03:
+                break
+        assert lifted.next_obs[OBS_ENV_STATE][0, 2] > rest_z + 0.03
+        # a lookahead from a state where the object is held carries it on (the expert reads its phase from the
+        # scene), rather than approaching it afresh with the hand open and dropping it
+        carried = env.expert_lookahead()
+        assert carried.next_obs[OBS_ENV_STATE][0, 2] > rest_z + 0.03
         for _ in range(20):
             result = env.run_segment(lookahead.actions, takeover=np.array([True]))
             if result.done[0]:

@@ -16,7 +16,10 @@ All in the world frame (floor at z = 0), which is also OSC's delta frame. Action
 controller's `output_max` (0.05 m per unit), world-frame axis-angle (0.5 rad per unit), gripper -1 open, +1 close.
 
 Phases: APPROACH above the object, DESCEND to its centre, CLOSE, LIFT, CARRY over the basket, LOWER, RELEASE,
-RETREAT. The gripper's default top-down yaw closes the fingers along world y, across the narrow side of every
+RETREAT. A reset expert reads its phase from the scene at its first step (`_resume`): from an episode's start that
+is APPROACH, as before; from a state the Learner reached (an expert lookahead in the game, a takeover mid-episode)
+it carries on from there (a held object is carried, not dropped to approach it again). The gripper's default
+top-down yaw closes the fingers along world y, across the narrow side of every
 libero_object item as it lies in its init states (e.g. the cream cheese box: 8.1 cm along x, 4.3 cm along y), so
 the orientation is simply held. Success over init states: docs/results/libero_expert_success.json.
 """
@@ -61,15 +64,46 @@ class LiberoObjectExpert:
     release_steps = 10
     phase_timeout = 80  # a move that cannot finish (e.g. blocked by the floor) moves on anyway
     drop_distance = 0.04  # m the object may drift from its grasp offset before it counts as dropped
+    # a resumed expert that finds the object already held has not seen it rest: its half height if not told
+    default_half_height = 0.04
+    in_basket_radius = 0.05  # m, object origin to the basket's contain region (xy) that counts as placed
 
     def __init__(self):
         self.reset()
 
-    def reset(self) -> None:
+    def reset(self, rest_z: float | None = None) -> None:
+        """Forget the episode. `rest_z`: the object's origin height as it rested when the episode began, which
+        LOWER needs once the object is held and a resumed expert cannot have seen (default_half_height if None)."""
         self.phase, self.steps = APPROACH, 0
+        self.resume, self.rest_z = True, rest_z  # the phase is read from the scene at the next act
         self.grasp_xy = None  # where it grasped: LIFT rises straight up from there
         self.offset = None  # object minus grip site at the grasp, to notice a drop
         self.half_height = 0.0  # the object's origin is its centre: its height when resting on the floor
+
+    def _resume(self, env, s: dict[str, np.ndarray]) -> None:
+        """The phase the scene is in, for an expert that did not play the episode so far. Held (the gripper's
+        command closing, both pads on the object): LOWER over the basket, else LIFT below the carry height,
+        else CARRY. Not held: RETREAT once the object is in the basket, DESCEND with the hand open right above the
+        object, else APPROACH (an episode's start)."""
+        ee, obj, basket = s["ee_pos"], s["obj_pos"], s["basket_pos"]
+        inner = env._env.env
+        gripper = inner.robots[0].gripper
+        closing = float(gripper.current_action[1]) > 0  # robosuite integrates the command: [-a, a], a > 0 closing
+        # both finger pads touching the object (robosuite's own grasp test, which its rewards use)
+        touching = inner._check_grasp(gripper=gripper, object_geoms=inner.objects_dict[inner.obj_of_interest[0]])
+        if closing and touching:
+            self.offset = obj - ee
+            self.half_height = self.rest_z if self.rest_z is not None else self.default_half_height
+            self.grasp_xy = ee[:2].copy()
+            over_basket = np.linalg.norm(obj[:2] - basket[:2]) < 1.5 * self.tolerance
+            self.phase = LOWER if over_basket else (LIFT if ee[2] < self.carry_z - 2 * self.tolerance else CARRY)
+        elif np.linalg.norm(obj[:2] - basket[:2]) < self.in_basket_radius:
+            self.phase = RETREAT
+        elif not closing and np.linalg.norm(ee[:2] - obj[:2]) < 2 * self.tolerance and ee[2] < obj[2] + self.hover:
+            self.phase = DESCEND
+        else:
+            self.phase = APPROACH
+        self.steps = 0
 
     def _next(self, phase: int) -> None:
         self.phase, self.steps = phase, 0
@@ -77,6 +111,9 @@ class LiberoObjectExpert:
     def act(self, env) -> np.ndarray:
         """The (7,) OSC_POSE delta action for the env's current state."""
         s = libero_state(env)
+        if self.resume:
+            self._resume(env, s)
+            self.resume = False
         ee, obj, basket = s["ee_pos"], s["obj_pos"], s["basket_pos"]
         held = self.offset is not None and np.linalg.norm(obj - ee - self.offset) < self.drop_distance
         if self.phase in (LIFT, CARRY, LOWER) and not held:  # dropped it: open and start over

@@ -17,6 +17,7 @@ import numpy as np
 
 from lerobot_magic.envs.libero import (LIBERO_EPISODE_STEPS, absolute_command, delta_to_target, libero_observation,
                                        libero_task_id, make_libero_object_env, tool_offset)
+from lerobot_magic.envs.maniskill import OBS_ENV_STATE
 from lerobot_magic.game.segment_env import SegmentResult, repeat_last_target
 
 
@@ -56,9 +57,10 @@ class LiberoSegmentEnv:
         raw, _ = self.env.reset(seed=self.episode_seed)
         self.episode_steps, self.success_once, self.expert_driving = 0, False, False
         self.offset = tool_offset(self.env)  # fixed by the robot model; read where the scene is rebuilt
-        if self.expert is not None:
-            self.expert.reset()
         self.obs = libero_observation(self.env, raw)
+        self.object_rest_z = float(self.obs[OBS_ENV_STATE][0, 2])  # settled by LiberoEnv's reset: the expert's LOWER
+        if self.expert is not None:
+            self.expert.reset(self.object_rest_z)
         return self.obs
 
     def _play(self, actions: np.ndarray | None, expert, max_steps: int | None) -> SegmentResult:
@@ -96,8 +98,8 @@ class LiberoSegmentEnv:
         if takeover is not None and takeover[0]:
             if self.expert is None:
                 raise RuntimeError("takeover needs LiberoSegmentEnv(with_expert=True)")
-            if not self.expert_driving:  # fresh memory when a takeover begins; its phases carry across segments
-                self.expert.reset()
+            if not self.expert_driving:  # fresh memory when a takeover begins (it reads the scene's phase), and
+                self.expert.reset(self.object_rest_z)  # its phases carry across the takeover's segments
             expert = self.expert
         self.expert_driving = expert is not None
         result = self._play(actions, expert, max_steps)
@@ -121,7 +123,7 @@ class LiberoSegmentEnv:
         grippers = [robot.gripper for robot in inner.robots]
         gripper_commands = [np.array(g.current_action, copy=True) for g in grippers]
         expert = copy.deepcopy(self.expert)
-        expert.reset()
+        expert.reset(self.object_rest_z)  # from the scene's phase: the Learner may already hold the object
         try:
             return self._play(None, expert, None)
         finally:
