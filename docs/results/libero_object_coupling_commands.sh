@@ -4,7 +4,8 @@
 # finished (datasets, offline runs, on-policy figures, games), so the lanes below ran side by side on the 2 cores
 # (each its own process, one thread) and the last call only gathers.
 export OMP_NUM_THREADS=1
-H=".venv/bin/python benchmarks/libero_object.py --seeds=[0] --eval_seed=3000000 --env_steps=2500 --eval_freq=2500 --output_dir=outputs/libero_magic"
+B=".venv/bin/python benchmarks/libero_object.py --seeds=[0] --eval_seed=3000000 --env_steps=2500 --eval_freq=2500"
+H="$B --output_dir=outputs/libero_magic"
 # 1. datasets (50 demos per task and variant) and offline MAGIC (30 demos, 3000 steps), per task
 $H --tasks='[0]' --variants='[clean,noisy_high]' --presets='[]' --name=_t0
 $H --tasks='[1]' --variants='[clean,noisy_high]' --presets='[]' --name=_t1
@@ -19,5 +20,5 @@ $H --tasks='[0]' --variants='[clean]' --presets='[A1,A0]' --name=_g_clean
 $H --tasks='[0]' --variants='[]' --bad_teachers='[adversarial]' --presets='[A0_dir]' --name=_g_dir
 $H --tasks='[0]' --variants='[]' --bad_teachers='[adversarial]' --presets='[A0_dir_beta1]' --name=_g_beta1
 # 4. gather (starts nothing; what no lane ran is listed under "missing")
-$H --tasks='[0,1,2]' --variants='[clean,noisy_high]' --bad_teachers='[adversarial]' --on_policy_episodes=10 \
+$B --tasks='[0,1,2]' --variants='[clean,noisy_high]' --bad_teachers='[adversarial]' --on_policy_episodes=10 \
    --presets='[A1,A0,A0_dir,A0_dir_beta1]' --gather_only=true --output_dir=docs/results --name=libero_object_coupling
