@@ -104,7 +104,9 @@ def on_policy(args, task: int, variant: str, seed: int, checkpoint: Path) -> dic
                         f"--checkpoints=[{checkpoint}]", f"--task=libero_object/{task}",
                         f"--episodes={args.on_policy_episodes}", f"--seed={args.eval_seed}",
                         f"--output_dir={args.magic_dir}", f"--name={name}", "--progress=false"], check=True)
-    return json.loads(out.read_text())["checkpoints"][str(checkpoint)]["summary"]
+    from teacher_on_policy import summarise
+
+    return summarise(json.loads(out.read_text())["checkpoints"][str(checkpoint)]["decisions"])  # today's groups
 
 
 ON_POLICY_KEYS = ("beta_mean", "beta_mean_teacher_right", "beta_mean_teacher_wrong", "teacher_cos_mean",
@@ -112,14 +114,16 @@ ON_POLICY_KEYS = ("beta_mean", "beta_mean_teacher_right", "beta_mean_teacher_wro
 
 
 def on_policy_row(summaries: list[dict]) -> dict:
-    """Mean +- std over seeds of what decides the coupling, over all decisions: beta_t where the Teacher's direction
-    points toward the expert's plan and where it points away, how often it does, and the critic's agreement."""
-    row = {"episodes": int(sum(s["episodes"] for s in summaries)), "succeeded": int(sum(s["succeeded"] for s in summaries)),
-           "decisions": int(sum(s["all"]["decisions"] for s in summaries))}
-    for key in ON_POLICY_KEYS:
-        values = [s["all"][key] for s in summaries if s["all"].get(key) is not None]
-        row[key] = float(np.mean(values)) if values else None
-        row[f"{key}_std"] = float(np.std(values)) if values else None
+    """Mean +- std over seeds of what decides the coupling, over all decisions and over those off plan (the
+    `off_plan_` keys; teacher_on_policy.OFF_PLAN_M): beta_t where the Teacher's direction points toward the expert's
+    plan and where it points away, how often it does, and the critic's agreement."""
+    row = {"episodes": int(sum(s["episodes"] for s in summaries)), "succeeded": int(sum(s["succeeded"] for s in summaries))}
+    for group, prefix in (("all", ""), ("off_plan", "off_plan_")):  # off plan: where a correction is worth making
+        row[f"{prefix}decisions"] = int(sum(s[group]["decisions"] for s in summaries))
+        for key in ON_POLICY_KEYS:
+            values = [s[group][key] for s in summaries if s[group].get(key) is not None]
+            row[f"{prefix}{key}"] = float(np.mean(values)) if values else None
+            row[f"{prefix}{key}_std"] = float(np.std(values)) if values else None
     return row
 
 
@@ -267,11 +271,18 @@ def plot(result: dict, args, path: Path) -> None:
         for ax, task in zip(axes[1], tasks):
             rows = {v: r["teacher_on_policy"] for v, r in result["tasks"][task].items() if "teacher_on_policy" in r}
             x = np.arange(len(rows))
-            for offset, side in ((-0.2, "right"), (0.2, "wrong")):
-                key = f"beta_mean_teacher_{side}"
-                ax.bar(x + offset, [r[key] or 0.0 for r in rows.values()], 0.4,
-                       yerr=[r[f"{key}_std"] or 0.0 for r in rows.values()], label=f"Teacher {side}")
-            ax.set_xticks(x, [f"{v}\n(right in {r['teacher_cos_positive']:.0%})" for v, r in rows.items()])
+            bars = (("", "right", "all decisions"), ("", "wrong", "all decisions"),
+                    ("off_plan_", "right", "off plan (> 2 cm)"), ("off_plan_", "wrong", "off plan (> 2 cm)"))
+            for i, (prefix, side, where) in enumerate(bars):
+                key = f"{prefix}beta_mean_teacher_{side}"
+                ax.bar(x + (i - 1.5) * 0.2, [r.get(key) or 0.0 for r in rows.values()], 0.2,
+                       yerr=[r.get(f"{key}_std") or 0.0 for r in rows.values()], color=f"C{i // 2}",
+                       hatch="" if side == "right" else "//", alpha=1.0 if side == "right" else 0.6,
+                       label=f"Teacher {side}, {where}")
+            ax.set_xticks(x, [f"{v.replace('+', chr(10) + '+')}\nright {r['teacher_cos_positive']:.0%}, "
+                              f"off plan {r.get('off_plan_decisions', 0)}/{r['decisions']}" for v, r in rows.items()],
+                          fontsize=8)
+            ax.set_xlim(-0.6, len(rows) - 0.4)
             ax.set_ylabel("beta_t on the Learner's states")
             ax.set_title(f"libero_object/{task}: does beta_t fall where the Teacher is wrong?")
             ax.legend(fontsize=8)

@@ -15,7 +15,8 @@ Per decision it records
   critic_cos            cos(grad_g Q_task, v_oracle): does the task critic?
   beta                  the checkpoint's coupling at (s, g) (after its warm-up)
   subgoal_error_m       |x_g - x_g_expert|: how far the Learner's subgoal lies from the expert's
-and summarises them by episode outcome (succeeded / failed) and by whether the hand already holds the
+and summarises them over all decisions, over those "off plan" (the Learner's subgoal more than 2 cm from the
+expert's), by episode outcome (succeeded / failed) and by whether the hand already holds the
 cube (LIBERO, `--task=libero_object/<i>`: whether the object is lifted 2 cm, in `LiberoSegmentEnv`), and reports
 beta_t's mean where the Teacher's direction is right (teacher_cos > 0) and where it is wrong. Random directions
 give a cosine of 0 on average (spread 1/sqrt(7) = 0.38). Writes
@@ -149,6 +150,11 @@ def measure(policy, pre, args: TeacherOnPolicyConfig) -> list[dict]:
     return rows
 
 
+# A decision is "off plan" where the Learner's subgoal lies more than this from the expert's: a correction worth
+# making. Nearer, the direction to the expert's plan is the size of the Muscle's own noise, and right / wrong a coin.
+OFF_PLAN_M = 0.02
+
+
 def _mean(values: np.ndarray) -> float | None:
     return round(float(values.mean()), 4) if len(values) else None
 
@@ -174,6 +180,7 @@ def summarise(rows: list[dict]) -> dict:
                 "subgoal_error_m_median": round(float(np.median(col("subgoal_error_m"))), 4)}
 
     groups = {"all": rows,
+              "off_plan": [r for r in rows if r["subgoal_error_m"] > OFF_PLAN_M],
               "failed_episodes": [r for r in rows if not r["succeeded"]],
               "succeeded_episodes": [r for r in rows if r["succeeded"]],
               "before_grasp": [r for r in rows if not r["grasped"]],

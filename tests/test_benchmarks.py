@@ -178,7 +178,9 @@ def test_teacher_on_policy_splits_beta_by_whether_the_teacher_points_right():
                 "subgoal_error_m": 0.01}
 
     rows = [row(0, True, 0.8, 0.9), row(0, True, 0.4, 0.7), row(1, False, -0.5, 0.1), row(1, False, 0.6, 0.5)]
+    rows[2]["subgoal_error_m"] = 0.05  # the Learner 5 cm from the expert's plan
     summary = teacher_on_policy.summarise(rows)
+    assert summary["off_plan"]["decisions"] == 1 and summary["off_plan"]["beta_mean_teacher_wrong"] == pytest.approx(0.1)
     assert summary["all"]["beta_mean_teacher_right"] == pytest.approx(0.7)
     assert summary["all"]["beta_mean_teacher_wrong"] == pytest.approx(0.1)
     assert summary["succeeded_episodes"]["beta_mean_teacher_wrong"] is None
@@ -190,13 +192,14 @@ def test_libero_harness_averages_beta_where_the_teacher_is_right_and_wrong_over_
     import libero_object
 
     def summary(beta_right, beta_wrong, right_share):
-        return {"episodes": 2, "succeeded": 1, "all": {
-            "decisions": 10, "beta_mean": 0.5, "beta_mean_teacher_right": beta_right,
-            "beta_mean_teacher_wrong": beta_wrong, "teacher_cos_mean": 0.1, "teacher_cos_positive": right_share,
-            "critic_cos_mean": 0.0, "ranks_expert_higher": 0.5}}
+        group = {"decisions": 10, "beta_mean": 0.5, "beta_mean_teacher_right": beta_right,
+                 "beta_mean_teacher_wrong": beta_wrong, "teacher_cos_mean": 0.1, "teacher_cos_positive": right_share,
+                 "critic_cos_mean": 0.0, "ranks_expert_higher": 0.5}
+        return {"episodes": 2, "succeeded": 1, "all": group, "off_plan": {"decisions": 0}}
 
     row = libero_object.on_policy_row([summary(0.6, 0.2, 0.7), summary(0.8, None, 1.0)])
     assert row["episodes"] == 4 and row["succeeded"] == 2 and row["decisions"] == 20
+    assert row["off_plan_decisions"] == 0 and row["off_plan_beta_mean"] is None
     assert row["beta_mean_teacher_right"] == pytest.approx(0.7) and row["beta_mean_teacher_right_std"] == pytest.approx(0.1)
     assert row["beta_mean_teacher_wrong"] == pytest.approx(0.2) and row["teacher_cos_positive"] == pytest.approx(0.85)
     assert libero_object.on_policy_row([summary(0.6, None, 1.0)])["beta_mean_teacher_wrong"] is None
