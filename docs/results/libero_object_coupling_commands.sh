@@ -19,6 +19,18 @@ $H --tasks='[1,2]' --variants='[clean,noisy_high]' --on_policy_episodes=10 --pre
 $H --tasks='[0]' --variants='[clean]' --presets='[A1,A0]' --name=_g_clean
 $H --tasks='[0]' --variants='[]' --bad_teachers='[adversarial]' --presets='[A0_dir]' --name=_g_dir
 $H --tasks='[0]' --variants='[]' --bad_teachers='[adversarial]' --presets='[A0_dir_beta1]' --name=_g_beta1
-# 4. gather (starts nothing; what no lane ran is listed under "missing")
-$B --tasks='[0,1,2]' --variants='[clean,noisy_high]' --bad_teachers='[adversarial]' --on_policy_episodes=10 \
+$H --tasks='[0]' --variants='[]' --bad_teachers='[adversarial]' --presets='[A0]' --name=_g_a0
+# the control: the same clean Learner with its own clean Teacher, frozen the same way ("clean+clean_teacher")
+$H --tasks='[0]' --variants='[]' --bad_teachers='[clean]' --presets='[A0_dir]' --name=_h_dir
+$H --tasks='[0]' --variants='[]' --bad_teachers='[clean]' --presets='[A0_dir_beta1]' --name=_h_beta1
+$H --tasks='[0]' --variants='[]' --bad_teachers='[clean]' --presets='[A0]' --name=_h_a0
+# 4. a rerun recording: the game from task 0's noisy_high checkpoint, A0 with the coupling from the first update
+#    (no warm-up), the first 280 env steps (two episodes); beta_t per env step under /coupling/beta
+.venv/bin/magic-finetune --policy.path=outputs/libero_magic/train_task0_noisy_high_s0/checkpoints/last/pretrained_model \
+  --env.task=libero_object/0 --dataset_root=outputs/libero_magic/task0_noisy_high --dataset_repo_id=local/task0_noisy_high \
+  --num_demos=30 --preset=A0 --env_steps=280 --eval_episodes=1 --eval_seed=3000000 --env_seed=3000001 --rerun=save \
+  --warmup_steps=0 --progress=false --output_dir=outputs/libero_magic/rerun_one_episode
+cp outputs/libero_magic/rerun_one_episode/game.rrd docs/results/libero_object_0_noisy_high_A0_280_steps.rrd
+# 5. gather (starts nothing; what no lane ran is listed under "missing")
+$B --tasks='[0,1,2]' --variants='[clean,noisy_high]' --bad_teachers='[adversarial,clean]' --on_policy_episodes=10 \
    --presets='[A1,A0,A0_dir,A0_dir_beta1]' --gather_only=true --output_dir=docs/results --name=libero_object_coupling
