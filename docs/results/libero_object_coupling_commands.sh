@@ -34,3 +34,10 @@ cp outputs/libero_magic/rerun_one_episode/game.rrd docs/results/libero_object_0_
 # 5. gather (starts nothing; what no lane ran is listed under "missing")
 $B --tasks='[0,1,2]' --variants='[clean,noisy_high]' --bad_teachers='[adversarial,clean]' --on_policy_episodes=10 \
    --presets='[A1,A0,A0_dir,A0_dir_beta1]' --gather_only=true --output_dir=docs/results --name=libero_object_coupling
+# 6. seed 1 of the decisive games (task 0): the clean Learner of seed 1, A1, and A0 with each frozen Teacher
+$H --tasks='[0]' --seeds=[1] --variants='[clean]' --presets='[A1]' --name=_s1_a
+$H --tasks='[0]' --seeds=[1] --variants='[adversarial]' --presets='[]' --name=_s1_b
+$H --tasks='[0]' --seeds=[1] --variants='[]' --bad_teachers='[adversarial]' --presets='[A0]' --name=_s1_c
+$H --tasks='[0]' --seeds=[1] --variants='[]' --bad_teachers='[clean]' --presets='[A0]' --name=_s1_d
+$B --tasks='[0]' --seeds=[1] --variants='[clean]' --bad_teachers='[adversarial,clean]' --presets='[A1,A0]' \
+   --gather_only=true --output_dir=docs/results --name=libero_object_coupling_seed1
