@@ -117,7 +117,7 @@ def measure(policy, pre, args: TeacherOnPolicyConfig) -> list[dict]:
         env = LiberoSegmentEnv(args.task, horizon=c.horizon, seed=args.seed, with_expert=True)
 
         def holding() -> bool:  # LIBERO: the object lifted 2 cm above where the episode found it
-            return bool(env.obs[OBS_ENV_STATE][0, 2] > start_z + 0.02)
+            return bool(env.obs[OBS_ENV_STATE][0, 2] > env.object_rest_z + 0.02)
     else:
         env = SegmentEnv(args.task, horizon=c.horizon, seed=args.seed, with_expert=True)
         sim = env.unwrapped
@@ -131,8 +131,6 @@ def measure(policy, pre, args: TeacherOnPolicyConfig) -> list[dict]:
     try:
         while episode < args.episodes:
             obs = to_tensor_obs({k: env.obs[k] for k in c.input_features})
-            if not episode_rows:
-                start_z = float(env.obs[OBS_ENV_STATE][0, 2]) if OBS_ENV_STATE in env.obs else 0.0
             grasped = holding()
             decision = players.decide(obs)
             lookahead = env.expert_lookahead()

@@ -103,7 +103,6 @@ class LiberoObjectExpert:
             self.phase = DESCEND
         else:
             self.phase = APPROACH
-        self.steps = 0
 
     def _next(self, phase: int) -> None:
         self.phase, self.steps = phase, 0
