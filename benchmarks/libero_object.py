@@ -43,6 +43,10 @@ class LiberoObjectConfig:
     steps: int = 3000  # offline optimiser steps
     presets: list[str] = field(default_factory=lambda: ["A0", "A1"])  # [] : offline only
     env_steps: int = 5000
+    # the fql actor's pull towards the flow Brain in the games (GameConfig.distill_weight; FQL's alpha). None: the
+    # game's default. DESIGN.md "Holding a working policy": the default 10 lets the actor's -Q term wreck a 20/20
+    # LIBERO policy within 1250 env steps; games with another value get their own run folders
+    distill_weight: float | None = None
     eval_freq: int = 2500
     eval_episodes: int = 20
     eval_seed: int = 1_000_000  # tuning seeds; report on 3_000_000
@@ -142,17 +146,20 @@ def game(args, task: int, row: str, seed: int, preset: str, data: Path, checkpoi
     from lerobot_magic.game.config import GameConfig, GameEnvConfig, PolicySource
     from lerobot_magic.game.loop import run_game
 
-    out = args.magic_dir / f"game_task{task}_{row}_{preset}_s{seed}"
+    tag = "" if args.distill_weight is None else f"_distill{args.distill_weight:g}"
+    out = args.magic_dir / f"game_task{task}_{row}_{preset}{tag}_s{seed}"
     if not (out / "summary.json").exists():
         start(args, out)
         resume = (out / "checkpoints" / "last").exists()
-        frozen = {} if teacher_lr is None else {"teacher_lr": teacher_lr}
+        overrides = {} if teacher_lr is None else {"teacher_lr": teacher_lr}
+        if args.distill_weight is not None:
+            overrides["distill_weight"] = args.distill_weight
         run_game(GameConfig(policy=PolicySource(path=str(checkpoint)), env=GameEnvConfig(task=f"libero_object/{task}"),
                             dataset_root=data, dataset_repo_id=f"local/{data.name}", num_demos=args.num_demos,
                             output_dir=out, resume=resume, preset=preset, seed=seed, env_seed=100_000 + 10_000 * seed,
                             env_steps=args.env_steps, eval_episodes=args.eval_episodes, eval_freq=args.eval_freq,
                             eval_seed=args.eval_seed, save_freq=args.eval_freq or args.env_steps, log_freq=25,
-                            rerun=args.rerun, progress=False, **frozen))
+                            rerun=args.rerun, progress=False, **overrides))
     return json.loads((out / "summary.json").read_text())
 
 

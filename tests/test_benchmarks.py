@@ -255,3 +255,6 @@ def test_libero_harness_gather_only_reports_what_exists_and_names_what_is_missin
     assert list(result["tasks"]["0"]) == ["clean"] and "A1" not in result["tasks"]["0"]["clean"]
     assert result["tasks"]["0"]["clean"]["offline_success_once"] == pytest.approx(0.9)
     assert sorted(Path(m).name for m in result["missing"]) == ["game_task0_clean_A1_s0", "train_task0_noisy_high_s0"]
+    # games with another distillation weight are other runs: their own folders, never the default's reused
+    args.distill_weight = 300.0
+    assert "game_task0_clean_A1_distill300_s0" in [Path(m).name for m in libero_object.run(args, "test")["missing"]]

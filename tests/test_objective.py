@@ -141,6 +141,29 @@ def test_fql_actor_climbs_q_shaped_without_raising_the_critic(tiny):
         LearnerObjective(actor="fql", actor_q="max")
 
 
+def test_without_a_teacher_the_actor_climbs_q_task_not_an_inherited_q_shaped(tiny, state_dataset_root):
+    """A game without shaping (A1) starts from an offline Q_shaped that learned beta_0 R_T; its actor must climb
+    Q_task, which equals Q_shaped by definition there, while Teacher-guided presets climb Q_shaped."""
+    policy, pre = tiny
+    policy = copy.deepcopy(policy)
+    policy.critic.q_task, policy.critic.q_shaped = Constant(0.3), Constant(2.0)  # an inflated shaped critic
+    batch = hand_batch(policy, B=8)
+    s = policy.encode(batch.obs).detach()
+    shaped = LearnerObjective(actor="fql")
+    _, info = actor_loss(policy, batch, s, shaped)
+    assert info["brain/q_mean"] == pytest.approx(2.0)
+    _, info = actor_loss(policy, batch, s, dataclasses.replace(shaped, actor_critic="task"))
+    assert info["brain/q_mean"] == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="actor_critic"):
+        LearnerObjective(actor="fql", actor_critic="target")
+    base = dict(dataset_root=state_dataset_root, num_demos=2)
+    for preset, expected in (("A1", "task"), ("A0", "shaped"), ("A0_dir_beta1", "shaped")):
+        game, config, _ = build_configs(GameConfig(preset=preset, **base), policy.config)
+        player_policy = copy.deepcopy(policy)
+        player_policy.use_config(config)
+        assert Players(player_policy, pre, game).objective.actor_critic == expected, preset
+
+
 def test_the_teachers_direction_moves_the_one_step_policy_towards_the_expert_as_far_as_beta_trusts_it(tiny):
     """With teacher_direction_weight > 0 the one-step policy's subgoal moves along the Teacher's direction
     pulled back through the Muscle (here the oracle's: towards the expert's segment), scaled by beta_t at

@@ -136,6 +136,10 @@ class LearnerObjective:
     distill_weight: float = 10.0  # fql: weight of the one-step policy's distillation to the flow (FQL's alpha)
     q_warmup: int = 0  # fql: Learner updates before the -Q term starts (the critic learns the online data first)
     actor_q: str = "mean"  # fql: the twin heads' "mean" (FQL's default) or "min" (pessimistic) as the actor's Q
+    # fql: the critic the one-step policy climbs. "shaped" (the paper's Q_shaped); "task" where no Teacher shapes
+    # (beta = 0 or R_T = 0): Q_shaped equals Q_task there by definition, but a game starts from an offline
+    # Q_shaped that learned beta_0 R_T, and climbing that inherited Teacher value is not "no Teacher" (DESIGN.md)
+    actor_critic: str = "shaped"
     actor_candidates: int = 4  # isfm: Brain samples per state weighed against the row's subgoal
     alpha: float = 1.0  # isfm: entropy temperature (> 0, Proposition 1) ...
     alpha_relative: bool = True  # ... in units of the batch's mean spread (std) of Q among a state's candidates
@@ -155,6 +159,8 @@ class LearnerObjective:
             raise ValueError(f"distill_weight must be >= 0; got {self.distill_weight}")
         if self.actor_q not in ("mean", "min"):
             raise ValueError(f"actor_q must be 'mean' or 'min'; got {self.actor_q!r}")
+        if self.actor_critic not in ("shaped", "task"):
+            raise ValueError(f"actor_critic must be 'shaped' or 'task'; got {self.actor_critic!r}")
         if self.teacher_direction_weight < 0:
             raise ValueError(f"teacher_direction_weight must be >= 0; got {self.teacher_direction_weight}")
 
@@ -235,7 +241,8 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
                signal: TeacherSignal | None = None) -> tuple[Tensor, dict]:
     """The Brain's loss: flow matching on the expert rows' subgoals (behaviour cloning, every actor) and
     the one-step policy's distillation to the flow, plus by actor
-      "fql":  -Q_shaped(s, mu(s, z)) / mean|Q_shaped| (the critic frozen; Park et al. 2025's actor), and
+      "fql":  -Q_shaped(s, mu(s, z)) / mean|Q_shaped| (the critic frozen; Park et al. 2025's actor; Q_task where
+              no Teacher shapes, `actor_critic`), and
               with `teacher_direction_weight` w > 0 and a `signal`: -w beta_t <v_T, mu(s, z)> / mean|v_T|,
               v_T the Teacher's direction pulled back at (s, mu(s, z)), beta_t the coupling there;
       "isfm": importance-sampling flow matching over the row's subgoal and M flow samples, weighted by
@@ -253,8 +260,9 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
     if objective.actor == "bc" or (objective.actor == "fql" and step < objective.q_warmup):
         return bc + distill, info
     if objective.actor == "fql":
-        with frozen(p.critic.q_shaped):
-            heads = p.critic.q_shaped(s_c, g_mu)
+        critic = p.critic.q_task if objective.actor_critic == "task" else p.critic.q_shaped
+        with frozen(critic):
+            heads = critic(s_c, g_mu)
             q = heads.min(0).values if objective.actor_q == "min" else heads.mean(0)
         # Dividing by mean |Q| (detached) makes the distillation weight mean the same at any reward scale.
         q_loss = -q.mean() / q.abs().mean().detach().clamp_min(1e-6)

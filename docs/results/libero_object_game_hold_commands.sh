@@ -1,0 +1,31 @@
+#!/bin/bash
+# issue 12 / 10, 2026-12-19: why the LIBERO game wrecked a 20/20 policy, and the games with a stronger BC anchor.
+# Lanes ran side by side on the 2 cores (one thread each); every call reuses what an earlier one finished.
+export OMP_NUM_THREADS=1
+B=".venv/bin/python benchmarks/libero_object.py --eval_seed=3000000 --env_steps=2500 --eval_freq=2500"
+H="$B --output_dir=outputs/libero_magic"
+# 1. datasets and offline checkpoints (clean Learners; the adversarial demos' Teachers), task 0, seeds 0 and 1
+$H --tasks='[0]' --variants='[clean]' --seeds='[0,1]' --presets='[]' --name=_s01
+$H --tasks='[0]' --variants='[adversarial]' --seeds='[0,1]' --presets='[]' --name=_s01adv
+# 2. the diagnosis: seed 1's clean checkpoint, tuning seeds 1 000 000, 20 placements, evaluated at 1250 and 2500
+#    (run before the A1 actor climbed Q_task: commit 76836d1's game)
+CK=outputs/libero_magic/train_task0_clean_s1/checkpoints/last/pretrained_model
+G=".venv/bin/magic-finetune --policy.path=$CK --env.task=libero_object/0 --dataset_root=outputs/libero_magic/task0_clean \
+ --dataset_repo_id=local/task0_clean --num_demos=30 --seed=1 --env_seed=110000 --env_steps=2500 --eval_episodes=20 \
+ --eval_freq=1250 --eval_seed=1000000 --save_freq=2500 --log_freq=25 --rerun=off --progress=false"
+$G --output_dir=outputs/diag/A1 --preset=A1
+$G --output_dir=outputs/diag/A1_distill100 --preset=A1 --distill_weight=100
+$G --output_dir=outputs/diag/A1_distill300 --preset=A1 --distill_weight=300
+$G --output_dir=outputs/diag/bc_only --preset=custom --teacher=none --actor=bc
+# 3. the report games, distill_weight 300, report seeds 3 000 000: A1 and A0 from the clean checkpoint, A0 with the
+#    adversarial demos' Teacher transplanted and frozen, per seed
+for s in 0 1; do
+  $H --distill_weight=300 --tasks='[0]' --seeds="[$s]" --variants='[clean]' --presets='[A1,A0]' --name=_g$s
+  $H --distill_weight=300 --tasks='[0]' --seeds="[$s]" --variants='[]' --bad_teachers='[adversarial]' --presets='[A0]' --name=_g${s}adv
+done
+# 4. gather (starts nothing)
+$B --distill_weight=300 --tasks='[0]' --seeds='[0,1]' --variants='[clean]' --bad_teachers='[adversarial]' \
+   --presets='[A1,A0]' --gather_only=true --output_dir=docs/results --name=libero_object_game_hold
+# seed 1 alone, with A0 (the seed-0 A0 and the bad-Teacher games were stopped unfinished, so the call above leaves A0 out)
+$B --distill_weight=300 --tasks='[0]' --seeds='[1]' --variants='[clean]' --presets='[A1,A0]' --gather_only=true \
+   --output_dir=docs/results --name=libero_object_game_hold_seed1
