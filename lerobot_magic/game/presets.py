@@ -40,6 +40,11 @@ PRESETS: dict[str, Preset] = {
                  NO_TEACHER_POLICY, dict(teacher="none", actor="bc", queries="dagger")),
     "A10": Preset("ThriftyDAgger: novelty- and risk-gated expert takeovers under a query budget; BC on D_E",
                   NO_TEACHER_POLICY, dict(teacher="none", actor="bc", queries="thrifty")),
+    # Beyond the paper's list: the Teacher's reward trusted everywhere, the "fixed shaped reward" the paper's
+    # introduction sets MAGIC against (Knox and Stone 2009; Brys et al. 2015); what the coupling must beat under a
+    # bad Teacher (DESIGN.md "Holding a working policy").
+    "A0_beta1": Preset("A0 with beta = 1 everywhere: the Teacher's reward always shapes Q_shaped", TRUSTED_POLICY,
+                       MAGIC_GAME),
     # Beyond the paper's list (DESIGN.md "The Teacher's direction"): the Teacher's direction, pulled back to the
     # subgoal, steers the one-step policy directly; with the agreement coupling, or trusted everywhere.
     "A0_dir": Preset("A0 + the Teacher's direction in the actor, gated by the agreement coupling", MAGIC_POLICY,
