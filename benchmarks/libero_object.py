@@ -318,8 +318,8 @@ def plot(result: dict, args, path: Path) -> None:
         ax.set_title(f"libero_object/{task} (dotted: offline)")
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
-    fig.suptitle(f"MAGIC on LIBERO-Object, scripted stand-in demos, {args.eval_episodes} fresh placements, "
-                 f"seeds {args.seeds}")
+    fig.suptitle(f"MAGIC on LIBERO-Object, scripted stand-in demos,\n{args.eval_episodes} fresh placements, "
+                 f"seeds {args.seeds}")  # two lines: a one-task figure is 6 inches wide
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -23,9 +23,24 @@ for s in 0 1; do
   $H --distill_weight=300 --tasks='[0]' --seeds="[$s]" --variants='[clean]' --presets='[A1,A0]' --name=_g$s
   $H --distill_weight=300 --tasks='[0]' --seeds="[$s]" --variants='[]' --bad_teachers='[adversarial]' --presets='[A0]' --name=_g${s}adv
 done
-# 4. gather (starts nothing)
+# 4. gather (starts nothing; the two files it wrote were replaced by step 6)
 $B --distill_weight=300 --tasks='[0]' --seeds='[0,1]' --variants='[clean]' --bad_teachers='[adversarial]' \
    --presets='[A1,A0]' --gather_only=true --output_dir=docs/results --name=libero_object_game_hold
 # seed 1 alone, with A0 (the seed-0 A0 and the bad-Teacher games were stopped unfinished, so the call above leaves A0 out)
 $B --distill_weight=300 --tasks='[0]' --seeds='[1]' --variants='[clean]' --presets='[A1,A0]' --gather_only=true \
    --output_dir=docs/results --name=libero_object_game_hold_seed1
+# 5. (second session of 2026-12-19, a fresh checkout: steps 1 and 3 rerun from scratch reproduced seed 0's offline
+#    runs, on-policy figures and games exactly) all three seeds: datasets and offline runs, then lanes side by side
+H3="$H --distill_weight=300 --tasks=[0]"
+$H --tasks='[0]' --variants='[clean]' --seeds='[0,1,2]' --presets='[]' --name=_s012
+$H --tasks='[0]' --variants='[adversarial]' --seeds='[0,1,2]' --presets='[]' --name=_s012adv
+for s in 0 1 2; do
+  $H3 --seeds="[$s]" --variants='[clean]' --presets='[A1,A0]' --name=_g$s
+  $H3 --seeds="[$s]" --variants='[]' --bad_teachers='[adversarial]' --presets='[A0]' --name=_g${s}adv
+  $H3 --seeds="[$s]" --variants='[]' --bad_teachers='[adversarial]' --presets='[A0_beta1]' --name=_g${s}b1
+done
+#    beta_t per decision on the Learner's own states, 10 episodes per checkpoint (the clean Teacher, the adversarial one)
+$H3 --seeds='[0,1,2]' --variants='[clean]' --bad_teachers='[adversarial]' --on_policy_episodes=10 --presets='[]' --name=_beta
+# 6. gather the three seeds (starts nothing); this replaced the two-seed files of step 4
+$B --distill_weight=300 --tasks='[0]' --seeds='[0,1,2]' --variants='[clean]' --bad_teachers='[adversarial]' \
+   --on_policy_episodes=10 --presets='[A1,A0,A0_beta1]' --gather_only=true --output_dir=docs/results --name=libero_object_game_hold
