@@ -55,6 +55,13 @@ class Constant(torch.nn.Module):
         return self.value.expand(2, s.shape[0])
 
 
+class AlongX(torch.nn.Module):
+    """A twin critic that answers the subgoal's x coordinate: different candidates, different values."""
+
+    def forward(self, s, g):
+        return g[:, 0].expand(2, s.shape[0])
+
+
 # ---------------------------------------------------------------------------- one discount rule
 def test_a_reward_ends_the_segment_and_padding_was_never_executed():
     rewards = torch.tensor([[0.0, 0.0, 1.0, 1.0], [0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [2.0, 0.0, 0.0, 0.0]])
@@ -143,7 +150,8 @@ def test_fql_actor_climbs_q_shaped_without_raising_the_critic(tiny):
 
 def test_without_a_teacher_the_actor_climbs_q_task_not_an_inherited_q_shaped(tiny, state_dataset_root):
     """A game without shaping (A1) starts from an offline Q_shaped that learned beta_0 R_T; its actor must climb
-    Q_task, which equals Q_shaped by definition there, while Teacher-guided presets climb Q_shaped."""
+    Q_task, which equals Q_shaped by definition there, while Teacher-guided presets climb Q_shaped; the isfm
+    actor weighs its candidates by the same choice."""
     policy, pre = tiny
     policy = copy.deepcopy(policy)
     policy.critic.q_task, policy.critic.q_shaped = Constant(0.3), Constant(2.0)  # an inflated shaped critic
@@ -154,6 +162,13 @@ def test_without_a_teacher_the_actor_climbs_q_task_not_an_inherited_q_shaped(tin
     assert info["brain/q_mean"] == pytest.approx(2.0)
     _, info = actor_loss(policy, batch, s, dataclasses.replace(shaped, actor_critic="task"))
     assert info["brain/q_mean"] == pytest.approx(0.3)
+    # isfm weighs its candidates by the same critic: a flat Q_task spreads nothing, Q_shaped (along x) does
+    policy.critic.q_shaped = AlongX()
+    isfm = LearnerObjective(actor="isfm")
+    _, info = actor_loss(policy, batch, s, isfm)
+    assert info["brain/q_spread"] > 0.01
+    _, info = actor_loss(policy, batch, s, dataclasses.replace(isfm, actor_critic="task"))
+    assert info["brain/q_spread"] == 0.0 and info["brain/weights_ess"] == pytest.approx(1.0)
     with pytest.raises(ValueError, match="actor_critic"):
         LearnerObjective(actor="fql", actor_critic="target")
     base = dict(dataset_root=state_dataset_root, num_demos=2)

@@ -136,9 +136,10 @@ class LearnerObjective:
     distill_weight: float = 10.0  # fql: weight of the one-step policy's distillation to the flow (FQL's alpha)
     q_warmup: int = 0  # fql: Learner updates before the -Q term starts (the critic learns the online data first)
     actor_q: str = "mean"  # fql: the twin heads' "mean" (FQL's default) or "min" (pessimistic) as the actor's Q
-    # fql: the critic the one-step policy climbs. "shaped" (the paper's Q_shaped); "task" where no Teacher shapes
-    # (beta = 0 or R_T = 0): Q_shaped equals Q_task there by definition, but a game starts from an offline
-    # Q_shaped that learned beta_0 R_T, and climbing that inherited Teacher value is not "no Teacher" (DESIGN.md)
+    # fql / isfm: the critic the actor climbs or weighs its candidates by. "shaped" (the paper's Q_shaped); "task"
+    # where no Teacher shapes (beta = 0 or R_T = 0): Q_shaped equals Q_task there by definition, but a game starts
+    # from an offline Q_shaped that learned beta_0 R_T, and climbing that inherited Teacher value is not "no
+    # Teacher" (DESIGN.md)
     actor_critic: str = "shaped"
     actor_candidates: int = 4  # isfm: Brain samples per state weighed against the row's subgoal
     alpha: float = 1.0  # isfm: entropy temperature (> 0, Proposition 1) ...
@@ -246,7 +247,8 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
               with `teacher_direction_weight` w > 0 and a `signal`: -w beta_t <v_T, mu(s, z)> / mean|v_T|,
               v_T the Teacher's direction pulled back at (s, mu(s, z)), beta_t the coupling there;
       "isfm": importance-sampling flow matching over the row's subgoal and M flow samples, weighted by
-              softmax(Q_shaped / alpha) (the paper's reading before the game measured it; DESIGN.md).
+              softmax(Q_shaped / alpha) (Q_task by `actor_critic`; the paper's reading before the game measured
+              it; DESIGN.md).
     The critics' terms see s through a stop-gradient: the Eye learns from the generative losses."""
     p = policy
     expert = batch.expert
@@ -259,8 +261,9 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
     info = {"brain/loss": bc.item(), "brain/distill_loss": distill.item()}
     if objective.actor == "bc" or (objective.actor == "fql" and step < objective.q_warmup):
         return bc + distill, info
+    # The critic the actor climbs (fql) or weighs its candidates by (isfm): Q_task where no Teacher shapes.
+    critic = p.critic.q_task if objective.actor_critic == "task" else p.critic.q_shaped
     if objective.actor == "fql":
-        critic = p.critic.q_task if objective.actor_critic == "task" else p.critic.q_shaped
         with frozen(critic):
             heads = critic(s_c, g_mu)
             q = heads.min(0).values if objective.actor_q == "min" else heads.mean(0)
@@ -279,7 +282,7 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
         samples = p.brain.sample(s_c.repeat_interleave(M, 0)).view(B, M, -1)
         candidates = torch.cat([batch.subgoal[:, None], samples], 1)  # (B, M + 1, 10)
         s_rep = s_c[:, None].expand(B, M + 1, s_c.shape[-1]).reshape(B * (M + 1), -1)
-        q_cand = p.critic.q_shaped(s_rep, candidates.reshape(B * (M + 1), -1)).min(0).values.view(B, M + 1)
+        q_cand = critic(s_rep, candidates.reshape(B * (M + 1), -1)).min(0).values.view(B, M + 1)
         # alpha in units of the batch's typical spread of Q among a state's candidates (DESIGN.md): still
         # softmax(Q / alpha') with alpha' > 0, but meaningful whatever Q's scale.
         q_scale = q_cand.std(1).mean().clamp_min(1e-6) if objective.alpha_relative else 1.0
