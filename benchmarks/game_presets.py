@@ -162,7 +162,8 @@ def plot(table: dict, args, path: Path) -> None:
     bars.bar(x + 0.2, [table[n]["success_at_end_after"] for n in names], 0.4,
              yerr=[table[n]["success_at_end_after_std"] for n in names], label="success_at_end")
     bars.axhline(before, color="k", ls="--", lw=1, label=f"offline checkpoint (success_once {before:.0%})")
-    bars.set_xticks(x, names)
+    long_names = max(len(n) for n in names) > 12  # descriptive labels (gather_games.py) would overlap flat
+    bars.set_xticks(x, names, rotation=25 if long_names else 0, ha="right" if long_names else "center", fontsize=8)
     bars.set_ylim(0, 1)
     bars.set_title(f"after {args.env_steps} env steps, {args.eval_episodes} unseen seeds, seeds {args.seeds}")
     bars.legend(fontsize=8)
