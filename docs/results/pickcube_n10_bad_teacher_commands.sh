@@ -6,6 +6,7 @@
 #   bash docs/results/pickcube_n10_bad_teacher_commands.sh prep A & bash ... prep B &
 #   bash docs/results/pickcube_n10_bad_teacher_commands.sh games A & bash ... games B &
 #   bash docs/results/pickcube_n10_bad_teacher_commands.sh good C & bash ... good D &   (the good-Teacher control)
+#   bash docs/results/pickcube_n10_bad_teacher_commands.sh advantage E & bash ... advantage F &   (A6_dir)
 #   bash docs/results/pickcube_n10_bad_teacher_commands.sh gather
 export OMP_NUM_THREADS=1
 step=$1 lane=$2
@@ -92,6 +93,9 @@ else
   GOOD A0_dir 1; GOOD A0_dir_beta1 1; GOOD A0_dir_beta1 2
 fi
 touch $O/good_$lane.done
+elif [ "$step" = advantage ]; then  # lanes E and F, after the above: A6's advantage coupling gating the direction
+  if [ "$lane" = E ]; then for s in 0 1 2; do run A6_dir_adv_s$s A6_dir $O/ckpt_adv_s$s $s --teacher_lr=0; done
+  else for s in 0 1 2; do run A6_dir_t200_s$s A6_dir $O/ckpt_t200_s$s $s --teacher_lr=0; done; fi
 else
 P=$O/games
 .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_bad_teacher --h1_against=A1 \
@@ -99,5 +103,6 @@ P=$O/games
   \"A0, adversarial Teacher\": \"$P/A0_adv_s{seed}\", \"A1\": \"$P/A1_s{seed}\",
   \"A0_beta1, adversarial Teacher\": \"$P/A0_beta1_adv_s{seed}\", \"A0_dir, adversarial Teacher\": \"$P/A0_dir_adv_s{seed}\",
   \"A0_dir_beta1, adversarial Teacher\": \"$P/A0_dir_beta1_adv_s{seed}\",
-  \"A0_dir, 200-demo clean Teacher\": \"$P/A0_dir_t200_s{seed}\", \"A0_dir_beta1, 200-demo clean Teacher\": \"$P/A0_dir_beta1_t200_s{seed}\"}"
+  \"A0_dir, 200-demo clean Teacher\": \"$P/A0_dir_t200_s{seed}\", \"A0_dir_beta1, 200-demo clean Teacher\": \"$P/A0_dir_beta1_t200_s{seed}\",
+  \"A6_dir, adversarial Teacher\": \"$P/A6_dir_adv_s{seed}\", \"A6_dir, 200-demo clean Teacher\": \"$P/A6_dir_t200_s{seed}\"}"
 fi

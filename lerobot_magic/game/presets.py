@@ -51,6 +51,8 @@ PRESETS: dict[str, Preset] = {
                      {**MAGIC_GAME, **DIRECTION}),
     "A0_dir_beta1": Preset("A0 + the Teacher's direction in the actor, beta = 1 everywhere", TRUSTED_POLICY,
                            {**MAGIC_GAME, **DIRECTION}),
+    "A6_dir": Preset("A0_dir with A6's advantage coupling: does a step along v_T raise Q_task?",
+                     {**MAGIC_POLICY, "coupling": "advantage"}, {**MAGIC_GAME, **DIRECTION}),
     "A4_dir_beta1": Preset("the oracle Teacher's direction in the actor, beta = 1 everywhere", TRUSTED_POLICY,
                            {**MAGIC_GAME, **DIRECTION, "teacher": "oracle"}),
 }
