@@ -23,7 +23,7 @@ for s in 0 1; do
   $H --distill_weight=300 --tasks='[0]' --seeds="[$s]" --variants='[clean]' --presets='[A1,A0]' --name=_g$s
   $H --distill_weight=300 --tasks='[0]' --seeds="[$s]" --variants='[]' --bad_teachers='[adversarial]' --presets='[A0]' --name=_g${s}adv
 done
-# 4. gather (starts nothing; the two files it wrote were replaced by step 6)
+# 4. gather (starts nothing; its files and the seed-1 files below were replaced by step 6 and deleted)
 $B --distill_weight=300 --tasks='[0]' --seeds='[0,1]' --variants='[clean]' --bad_teachers='[adversarial]' \
    --presets='[A1,A0]' --gather_only=true --output_dir=docs/results --name=libero_object_game_hold
 # seed 1 alone, with A0 (the seed-0 A0 and the bad-Teacher games were stopped unfinished, so the call above leaves A0 out)
