@@ -243,10 +243,11 @@ def test_oracle_reward_is_best_at_the_expert_segment():
 # ---------------------------------------------------------------------------- config errors
 @pytest.mark.parametrize("field, value, message", [
     ("teacher", "human", "--teacher"), ("demo_fraction", 1.5, "--demo_fraction"), ("alpha", 0.0, "--alpha"),
-    ("rerun", "web", "--rerun"),
+    ("rerun", "web", "--rerun"), ("online_rows", "steps", "--online_rows"), ("teacher", "oracle", "--online_rows=frames"),
 ])
 def test_config_errors_name_the_flag(field, value, message):
-    cfg = dataclasses.replace(GameConfig(), **{field: value})
+    frames = {"online_rows": "frames"} if message == "--online_rows=frames" else {}
+    cfg = dataclasses.replace(GameConfig(), **{field: value, **frames})
     with pytest.raises(ValueError, match=message):
         cfg.validate()
 
@@ -314,10 +315,10 @@ def test_successful_episodes_join_the_demos_and_failed_ones_do_not():
                              next_obs={}, took_over=np.zeros(2, dtype=bool))
 
     game = SimpleNamespace(episode_rows=[], expert_buffer=SegmentReplay(16), state={},
-                           cfg=SimpleNamespace(successes_join_demos="decisions"))
+                           cfg=SimpleNamespace(successes_join_demos="decisions", online_rows="decisions"))
     game.expert_buffer.add({k: v[:1] for k, v in rows(-1.0).items()})  # one recorded demo row
-    Game._join_successes(game, rows(0.0), result([False, False], [False, False], [False, False]))
-    Game._join_successes(game, rows(1.0), result([True, True], [True, False], [True, False]))  # env 0 succeeds, env 1 times out
+    Game._follow_episodes(game, rows(0.0), result([False, False], [False, False], [False, False]))
+    Game._follow_episodes(game, rows(1.0), result([True, True], [True, False], [True, False]))  # env 0 succeeds, env 1 times out
     joined = game.expert_buffer.ordered()
     assert joined["obs"][:, 0].tolist() == [-1.0, 0.0, 1.0]  # the demo, then env 0's two decisions in order
     assert joined["expert"][1:].all() and game.state["success_rows_joined"] == 2

@@ -122,6 +122,19 @@ def rerun_scalars(rrd: Path, entity: str) -> dict[int, float]:
     return values
 
 
+def test_frame_rows_and_extra_task_critic_updates_play(tmp_path):
+    """`--online_rows=frames --task_critic_updates=3`: the online buffer holds one row per executed step of the
+    finished episodes (none of them expert rows), and each decision after learning starts adds 3 Q_task-only
+    updates beside the joint ones."""
+    game = Game(tiny_game(tmp_path, preset="A1", online_rows="frames", task_critic_updates=3))
+    summary = game.run()
+    online = game.online.ordered()
+    finished = summary["episodes"] * 48  # 48-step episodes; the one still running at the end is not stored
+    assert len(online["reward"]) == finished > 0 and not online["expert"].any()
+    assert online["num_steps"].max() == game.policy.config.n_action_steps
+    assert summary["task_critic_updates"] == 3 * summary["learner_updates"] // game.cfg.updates_per_segment > 0
+
+
 def test_beta_reaches_rerun_on_the_env_step_timeline(tmp_path):
     summary = Game(tiny_game(tmp_path, preset="A0", rerun="save", warmup_steps=2)).run()
     rrd = Path(summary["rerun"])
@@ -212,7 +225,9 @@ def test_dense_rewards_follow_maniskills_reward_of_the_state_reached():
 
 def test_successful_episodes_join_the_demos_frame_by_frame():
     """`--successes_join_demos=frames`: a successful episode becomes D_E rows exactly as a recorded demo
-    does (every executed step a start, built by the demos' own frame_transitions); a failed one does not."""
+    does (every executed step a start, built by the demos' own frame_transitions); a failed one does not.
+    With `--online_rows=frames` every finished episode, success or failure, becomes the same step rows in
+    the online buffer, as the Learner's play (not expert)."""
     from types import SimpleNamespace
 
     from lerobot_magic.game.replay import SegmentReplay, frame_transitions, to_tensor_obs
@@ -220,8 +235,9 @@ def test_successful_episodes_join_the_demos_frame_by_frame():
 
     keys = ["observation.state", "observation.tcp_pose", "observation.environment_state"]
     c = MagicConfig(device="cpu")
-    game = SimpleNamespace(cfg=SimpleNamespace(successes_join_demos="frames"), policy=SimpleNamespace(config=c),
-                           obs_keys=keys, expert_buffer=SegmentReplay(1000), state={}, episode_rows=[])
+    game = SimpleNamespace(cfg=SimpleNamespace(successes_join_demos="frames", online_rows="frames"),
+                           policy=SimpleNamespace(config=c), obs_keys=keys, expert_buffer=SegmentReplay(1000),
+                           online=SegmentReplay(1000), state={}, episode_rows=[])
     game._frame_rows = lambda pieces: Game._frame_rows(game, pieces)
     env = SegmentEnv("PickCube-v1", horizon=16, seed=5, with_expert=True, max_episode_steps=50)
     try:
@@ -236,7 +252,7 @@ def test_successful_episodes_join_the_demos_frame_by_frame():
                     np.testing.assert_array_equal(before[k], previous_next[k])
             previous_next = {k: v.copy() for k, v in result.next_obs.items()}
             results.append(result)
-            Game._join_successes(game, {}, result)
+            Game._follow_episodes(game, {}, result)
         assert results[-1].terminated[0] and results[-1].success[0].any()
         length = int(sum(r.num_steps[0] for r in results))
         joined = game.expert_buffer.ordered()
@@ -250,16 +266,25 @@ def test_successful_episodes_join_the_demos_frame_by_frame():
         for key, value in expected.items():
             torch.testing.assert_close(joined[key], value, msg=key)
         assert joined["expert"].all() and not joined["intervention"].any()  # a Teacher positive, not a query
+        online = game.online.ordered()
+        for key, value in expected.items():
+            if key != "expert":
+                torch.testing.assert_close(online[key], value, msg=key)
+        assert not online["expert"].any()  # the same rows, as the Learner's play
         assert joined["terminated"][-1] and joined["reward"][-1] == 1.0 and joined["num_steps"][-1] == 1
         assert not joined["terminated"][:-8].any()  # only the last decision's rows reach the success
 
         env.reset()  # a Learner that holds still times out: nothing joins
         while True:
             result = env.run_segment(hold_segment(env.obs), max_steps=c.n_action_steps)
-            Game._join_successes(game, {}, result)
+            Game._follow_episodes(game, {}, result)
             if result.done[0]:
                 break
         assert result.truncated[0] and len(game.expert_buffer) == length and game.episode_rows == [[]]
+        failed = {k: v[length:] for k, v in game.online.ordered().items()}  # ... but it is online play
+        assert len(failed["reward"]) == 50 and not failed["expert"].any() and not failed["terminated"].any()
+        assert failed["truncated"][-c.n_action_steps:].all() and not failed["truncated"][:-c.n_action_steps].any()
+        assert (failed["reward"] == 0).all()
     finally:
         env.close()
 

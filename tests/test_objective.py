@@ -16,7 +16,7 @@ from lerobot_magic.game.players import Players
 from lerobot_magic.game.presets import build_configs
 from lerobot_magic.game.replay import demo_transitions
 from lerobot_magic.learner.objective import (LearnerObjective, SegmentBatch, actor_loss, bootstrap_discount,
-                                             critic_loss, learner_loss, segment_outcome)
+                                             critic_loss, learner_loss, segment_outcome, task_critic_loss)
 from lerobot_magic.segments import canonical_subgoal, tangent_covector
 from lerobot_magic.teacher.signal import NoTeacher, OracleTeacher, teacher_signal
 from lerobot_policy_magic import MagicConfig
@@ -92,6 +92,47 @@ def test_td_targets_follow_the_rule(tiny):
     assert info["critic/q_task_loss"] == pytest.approx(2 * expected.pow(2).mean().item(), rel=1e-5)
     assert info["critic/q_shaped_loss"] == pytest.approx(info["critic/q_task_loss"], rel=1e-6)
     assert info["teacher/reward_mean"] == 0.0 and loss.item() == pytest.approx(2 * info["critic/q_task_loss"], rel=1e-5)
+
+
+def test_extra_task_critic_updates_fit_q_task_alone(tiny, state_dataset_root):
+    """`--task_critic_updates`: Q_task's TD loss under the same rule as the joint update's, and a step that
+    moves only Q_task (its target following by Polyak), with its own optimiser state."""
+    policy, pre = tiny
+    B = 4
+    batch = hand_batch(policy, B, reward=torch.tensor([1.0, 0.0, 0.0, 0.5]), num_steps=torch.tensor([3, 16, 8, 16]),
+                       terminated=torch.tensor([True, False, False, False]))
+    constant = copy.deepcopy(policy)
+    constant.critic.q_task_target, constant.critic.q_task = Constant(2.0), Constant(0.0)
+    loss, info = task_critic_loss(constant, batch)
+    gamma = policy.config.gamma
+    expected = torch.tensor([1.0, 2 * gamma**16, 2 * gamma**8, 0.5 + 2 * gamma**16])
+    assert info["critic/q_task_extra_loss"] == pytest.approx(2 * expected.pow(2).mean().item(), rel=1e-5)
+    _, joint = critic_loss(constant, batch, torch.randn(B, policy.config.feature_dim),
+                           torch.randn(B, policy.config.feature_dim), NoTeacher(), step=0)
+    assert joint["critic/q_task_loss"] == pytest.approx(info["critic/q_task_extra_loss"], rel=1e-6)  # one rule
+
+    game, config, _ = build_configs(GameConfig(preset="A1", dataset_root=state_dataset_root, num_demos=2),
+                                    policy.config)
+    player_policy = copy.deepcopy(policy)
+    player_policy.use_config(config)
+    players = Players(player_policy, pre, game)
+    rows = demo_transitions(state_dataset_root, "local/pickcube_state", config.horizon, config.time_shift,
+                            config.gamma, config.position_scale, player_policy.obs_keys, num_demos=2,
+                            decision_steps=config.n_action_steps)
+    before = {k: v.clone() for k, v in player_policy.state_dict().items()}
+    batch_rows = {k: v[:16] for k, v in rows.items()}
+    first = players.task_critic_update(batch_rows)["critic/q_task_extra_loss"]
+    for _ in range(30):
+        last = players.task_critic_update(batch_rows)["critic/q_task_extra_loss"]
+    after = player_policy.state_dict()
+    moved = {k for k in before if not torch.equal(before[k], after[k])}
+    assert moved and all(k.startswith(("critic.q_task.", "critic.q_task_target.")) for k in moved), sorted(moved)
+    assert any(k.startswith("critic.q_task_target.") for k in moved) and last < first
+    assert players.task_critic_updates == 31 and players.updates == 0  # the joint clock did not move
+    state = players.state_dict()
+    fresh = Players(copy.deepcopy(player_policy), pre, game)
+    fresh.load_state_dict(state)  # resume restores the extra optimiser and its counter
+    assert fresh.task_critic_updates == 31 and fresh.task_critic_opt.state_dict()["state"]
 
 
 def test_only_expert_rows_teach_the_flow_brain_and_the_muscle(tiny):

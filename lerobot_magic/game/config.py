@@ -16,6 +16,7 @@ from lerobot_magic.robots.so101.arm import SO101Safety
 from lerobot_magic.teacher.signal import TEACHER_SIGNALS as TEACHERS  # learned, scripted expert (A4), none
 QUERIES = ("none", "random", "thrifty", "dagger")  # when the scripted expert is asked (see interventions.py)
 SUCCESS_JOINS = ("off", "frames", "decisions")  # how the game's own successful episodes join D_E
+ONLINE_ROWS = ("decisions", "frames")  # which steps of the game's own episodes start online-buffer rows
 RERUN_MODES = ("spawn", "save", "off")
 SIM_ARM = "so100_sim"  # --env.robot: ManiSkill's SO-100 behind the SO-101 follower's interface (robots/so101/sim.py)
 
@@ -79,6 +80,10 @@ class GameConfig:
     env_steps: int = 20_000  # total env steps (all sub-envs) of the run
     learning_starts: int = 256  # env steps of online data before the first update
     updates_per_segment: int = 2  # Learner updates per decision (per sub-env)
+    # Extra TD updates of Q_task alone per decision (per sub-env), after the joint ones: the task critic fits its
+    # data more often than the actor moves (RLPD's high update ratio, TD3's delayed actor), without the cost of
+    # the coupling's VJP; Q_task is the agreement coupling's reference and A1's actor signal (DESIGN.md).
+    task_critic_updates: int = 0
     # A time-out ends the value (False) or bootstraps (True). False: Q_task estimates success within the
     # task's step budget, which evaluation counts; failing episodes then teach the critic at once instead
     # of through a long chain of bootstraps from an optimistic offline critic (DESIGN.md).
@@ -103,6 +108,10 @@ class GameConfig:
     # BC, the Muscle and the Teacher's positives grow with the Learner): "off", "frames" (every executed
     # step starts a row, as in a recorded demo) or "decisions" (only the episode's decision rows).
     successes_join_demos: str = "off"
+    # The online buffer's rows: "decisions" (one per decision, scored at the Brain's own subgoal) or "frames"
+    # (every executed step of a finished episode starts a row, scored at the executed window's end pose, as
+    # demo rows are): n_action_steps times more transitions for the critics from the same env steps (DESIGN.md).
+    online_rows: str = "decisions"
     warmup_steps: int = 200  # N_warm: Learner updates with beta = beta_0 (and no -Q actor term) before the critic is used
     grad_clip_norm: float = 10.0
     replay_capacity: int = 100_000  # online segments kept
@@ -174,7 +183,8 @@ class GameConfig:
             raise FileNotFoundError(f"--dataset_root: {missing_dataset_hint(Path(self.dataset_root))}")
         for name, value, allowed in (("teacher", self.teacher, TEACHERS), ("actor", self.actor, ACTORS),
                                      ("queries", self.queries, QUERIES), ("rerun", self.rerun, RERUN_MODES),
-                                     ("successes_join_demos", self.successes_join_demos, SUCCESS_JOINS)):
+                                     ("successes_join_demos", self.successes_join_demos, SUCCESS_JOINS),
+                                     ("online_rows", self.online_rows, ONLINE_ROWS)):
             if value not in allowed:
                 raise ValueError(f"--{name} must be one of {allowed}; got {value!r}")
         if self.env.reward not in REWARD_MODES:
@@ -183,6 +193,10 @@ class GameConfig:
             raise ValueError(f"--env.reward={self.env.reward} is ManiSkill's dense reward: it needs a ManiSkill task "
                              f"(got --env.robot={self.env.robot}) and no per-frame joining of online episodes "
                              f"(got --successes_join_demos={self.successes_join_demos}; use decisions or off)")
+        if self.online_rows == "frames" and (self.env.reward != "sparse" or self.teacher == "oracle"):
+            raise ValueError(f"--online_rows=frames builds rows from the executed steps alone: it needs the sparse "
+                             f"reward and a Teacher that does not read the expert's lookahead (got --env.reward="
+                             f"{self.env.reward}, --teacher={self.teacher}); use --online_rows=decisions")
         if self.num_demos is not None and self.num_demos < 1:
             raise ValueError(f"--num_demos must be >= 1 or None; got {self.num_demos}")
         if not 0.0 <= self.demo_fraction <= 1.0:
@@ -193,9 +207,9 @@ class GameConfig:
             raise ValueError(f"--alpha (entropy temperature) must be > 0 (Proposition 1); got {self.alpha}")
         if self.teacher_steps < 1 and self.teacher == "learned":
             raise ValueError(f"--teacher_steps (N_T) must be >= 1 with a learned Teacher; got {self.teacher_steps}")
-        if self.env_steps < 1 or self.updates_per_segment < 0:
-            raise ValueError(f"--env_steps must be >= 1 and --updates_per_segment >= 0; got "
-                             f"{self.env_steps}, {self.updates_per_segment}")
+        if self.env_steps < 1 or self.updates_per_segment < 0 or self.task_critic_updates < 0:
+            raise ValueError(f"--env_steps must be >= 1, --updates_per_segment and --task_critic_updates >= 0; got "
+                             f"{self.env_steps}, {self.updates_per_segment}, {self.task_critic_updates}")
         if self.push_to_hub and not self.hub_repo_id:
             raise ValueError("--push_to_hub=true needs --hub_repo_id=<user>/<name>")
         if self.env.sim_backend == "cpu" and self.env.num_envs != 1:

@@ -262,9 +262,10 @@ class Game:
             torch.from_numpy(result.num_steps), torch.from_numpy(result.terminated), torch.from_numpy(result.truncated),
             next_obs, expert=took_over, intervention=took_over, time_shift=c.time_shift, gamma=c.gamma,
             position_scale=c.position_scale, tau_expert=tau_expert)
-        self.online.add(rows)
-        if cfg.successes_join_demos != "off":
-            self._join_successes(rows, result)
+        if cfg.online_rows == "decisions":
+            self.online.add(rows)
+        if cfg.successes_join_demos != "off" or cfg.online_rows == "frames":
+            self._follow_episodes(rows, result)
         if took_over.any():
             self.expert_buffer.add({k: v[took_over] for k, v in rows.items()})
         if label.any():
@@ -291,38 +292,50 @@ class Game:
             self.state["episodes"] += 1
             self.state["episode_successes"] += int(episode["success_once"])
 
-    def _join_successes(self, rows: dict[str, torch.Tensor], result) -> None:
-        """An episode that reached success becomes a demonstration in D_E (BC, the Muscle's fit and the
-        Teacher's positives), as a takeover's segment does; failed episodes only stay in the online
-        buffer. `frames`: every executed step starts a row, built by the demos' own `frame_transitions`
-        (a joined episode weighs as much as a recorded demo); `decisions`: only its decision rows."""
+    def _follow_episodes(self, rows: dict[str, torch.Tensor], result) -> None:
+        """What a finished episode gives beyond its decision rows.
+
+        `--online_rows=frames`: every executed step of the episode, success or failure, starts an online
+        row, built by the demos' own `frame_transitions` (the subgoal the critics score is the executed
+        window's end pose, as in a demo row): the critics see n_action_steps times more transitions from
+        the same env steps. `--successes_join_demos`: an episode that reached success becomes a
+        demonstration in D_E (BC, the Muscle's fit and the Teacher's positives), as a takeover's segment
+        does; `frames` joins its step rows (a joined episode weighs as much as a recorded demo),
+        `decisions` only its decision rows. Rows wait here until their episode ends."""
         n = len(result.done)
         if len(self.episode_rows) != n:
             self.episode_rows = [[] for _ in range(n)]
-        by_frames = self.cfg.successes_join_demos == "frames"
+        join = self.cfg.successes_join_demos
+        need_frames = join == "frames" or self.cfg.online_rows == "frames"
         for i in range(n):
-            if by_frames:
+            piece = {"rows": {k: v[i : i + 1] for k, v in rows.items()}} if join == "decisions" else {}
+            if need_frames:
                 steps = int(result.num_steps[i])
-                self.episode_rows[i].append({"obs": {k: result.step_obs[k][i, :steps] for k in self.obs_keys},
-                                             "actions": result.actions[i, :steps], "success": result.success[i, :steps]})
-            else:
-                self.episode_rows[i].append({k: v[i : i + 1] for k, v in rows.items()})
-            if result.done[i]:
-                if result.terminated[i] and result.success[i].any():
-                    episode = self._frame_rows(self.episode_rows[i]) if by_frames else {
-                        k: torch.cat([r[k] for r in self.episode_rows[i]]) for k in rows}
-                    episode["expert"] = torch.ones_like(episode["expert"])
-                    self.expert_buffer.add(episode)
-                    self.state["success_rows_joined"] = self.state.get("success_rows_joined", 0) + len(episode["reward"])
-                self.episode_rows[i] = []
+                piece.update(obs={k: result.step_obs[k][i, :steps] for k in self.obs_keys},
+                             actions=result.actions[i, :steps], success=result.success[i, :steps])
+            self.episode_rows[i].append(piece)
+            if not result.done[i]:
+                continue
+            pieces, self.episode_rows[i] = self.episode_rows[i], []
+            frames = self._frame_rows(pieces) if need_frames else None
+            if self.cfg.online_rows == "frames":
+                self.online.add(frames)  # expert False: the Learner's own play
+            if join != "off" and result.terminated[i] and result.success[i].any():
+                episode = dict(frames) if join == "frames" else {
+                    k: torch.cat([p["rows"][k] for p in pieces]) for k in rows}
+                episode["expert"] = torch.ones_like(episode["expert"])
+                self.expert_buffer.add(episode)
+                self.state["success_rows_joined"] = self.state.get("success_rows_joined", 0) + len(episode["reward"])
 
     def _frame_rows(self, pieces: list[dict]) -> dict[str, torch.Tensor]:
         c = self.policy.config
         obs = to_tensor_obs({k: np.concatenate([p["obs"][k] for p in pieces]) for k in self.obs_keys})
         actions = torch.from_numpy(np.concatenate([p["actions"] for p in pieces]))
         success = torch.from_numpy(np.concatenate([p["success"] for p in pieces]))
-        return frame_transitions(obs, actions, success, torch.zeros(len(success), dtype=torch.long), c.horizon,
+        rows = frame_transitions(obs, actions, success, torch.zeros(len(success), dtype=torch.long), c.horizon,
                                  c.time_shift, c.gamma, c.position_scale, c.n_action_steps)
+        rows["expert"] = torch.zeros_like(rows["expert"])  # the Learner's play until a caller says otherwise
+        return rows
 
     # ------------------------------------------------------------------ the loop
     def run(self) -> dict:
@@ -351,6 +364,8 @@ class Game:
                             bar.set_postfix(beta=f"{row.get('coupling/beta_mean', 0):.2f}",
                                             q_task=f"{row['critic/q_task_mean']:.2f}",
                                             queries=self.counter.used, refresh=False)
+                    for _ in range(cfg.task_critic_updates * self.env.num_envs):
+                        self.players.task_critic_update(self.sample_batch())
                 self.state["elapsed_s"] = time.time() - start
                 if next_eval is not None and self.state["env_step"] >= next_eval and self.state["env_step"] < cfg.env_steps:
                     entry = self.evaluate()
@@ -378,14 +393,18 @@ class Game:
             push_policy(final / PRETRAINED, cfg.hub_repo_id, summary)
         return summary
 
-    def update(self) -> dict | None:
+    def sample_batch(self) -> dict[str, torch.Tensor]:
+        """A Learner batch: `demo_fraction` of it from D_E, the rest from the online buffer."""
         cfg = self.cfg
         n_demo = int(round(cfg.batch_size * cfg.demo_fraction))
         parts = [self.expert_buffer.sample(n_demo, self.sampler)] if n_demo else []
         if cfg.batch_size - n_demo:
             parts.append(self.online.sample(cfg.batch_size - n_demo, self.sampler))
-        batch = {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
-        row = self.players.learner_update(batch)
+        return {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
+
+    def update(self) -> dict | None:
+        cfg = self.cfg
+        row = self.players.learner_update(self.sample_batch())
         if cfg.teacher == "learned":
             for _ in range(cfg.teacher_steps):
                 row.update(self.players.teacher_update(self.expert_buffer.sample(cfg.teacher_batch_size, self.sampler)))
@@ -413,6 +432,7 @@ class Game:
         return {
             "preset": self.cfg.preset, "description": self.preset_description, "task": self.cfg.env.task,
             "env_steps": self.state["env_step"], "learner_updates": self.players.updates,
+            "task_critic_updates": self.players.task_critic_updates,
             "episodes": self.state["episodes"], "segments": self.state["segments"],
             "success_before": {k: evals[0][k] for k in ("success_once", "success_at_end")},
             "success_after": {k: after[k] for k in ("success_once", "success_at_end")},

@@ -25,7 +25,8 @@ from torch import Tensor
 from lerobot_magic.envs.maniskill import OBS_IMAGES_PREFIX, OBS_TCP_POSE
 from lerobot_magic.game.config import GameConfig
 from lerobot_magic.game.schedules import RobbinsMonro, check_two_timescales
-from lerobot_magic.learner.objective import LearnerObjective, SegmentBatch, coupling_weights, learner_loss, teacher_loss
+from lerobot_magic.learner.objective import (LearnerObjective, SegmentBatch, coupling_weights, learner_loss,
+                                             task_critic_loss, teacher_loss)
 from lerobot_magic.segments import actions_to_segment
 from lerobot_magic.teacher.signal import teacher_signal
 
@@ -69,6 +70,8 @@ class Players:
         self.learner_params = policy.learner_parameters()
         self.learner_opt = torch.optim.AdamW(self.learner_params, lr=cfg.learner_lr)
         self.teacher_opt = torch.optim.AdamW(policy.teacher.parameters(), lr=cfg.teacher_lr)
+        # The extra Q_task updates have their own Adam: the joint optimiser's moments stay those of its loss.
+        self.task_critic_opt = torch.optim.AdamW(policy.critic.q_task.parameters(), lr=cfg.learner_lr)
         self.learner_schedule = RobbinsMonro(cfg.learner_kappa, cfg.schedule_n0)
         self.teacher_schedule = RobbinsMonro(cfg.teacher_kappa, cfg.schedule_n0)
         check_two_timescales(self.learner_schedule, self.teacher_schedule)
@@ -76,6 +79,7 @@ class Players:
         self.learner_sched = self.learner_schedule.scheduler(self.learner_opt)
         self.teacher_sched = self.teacher_schedule.scheduler(self.teacher_opt)
         self.updates = 0  # Learner updates of this game (drives the warm-up and the schedules)
+        self.task_critic_updates = 0  # extra Q_task-only updates (cfg.task_critic_updates per decision)
 
     # ------------------------------------------------------------------ observations
     def policy_obs(self, rows: dict[str, Tensor], prefix: str = "obs/") -> dict[str, Tensor]:
@@ -164,6 +168,23 @@ class Players:
         self.updates += 1
         return {**info, "learner/grad_norm": float(grad_norm), "learner/lr": self.learner_opt.param_groups[0]["lr"]}
 
+    def task_critic_update(self, rows: dict[str, Tensor]) -> dict[str, float]:
+        """One extra TD step of Q_task alone (its target network follows), between joint Learner updates."""
+        batch = SegmentBatch.from_replay({k: v.to(self.device) for k, v in rows.items()}, self.policy_obs,
+                                         timeout_bootstraps=self.cfg.timeout_bootstraps)
+        loss, info = task_critic_loss(self.policy, batch)
+        check_finite("Q_task loss", loss.detach(), f" at Learner update {self.updates}")
+        self.task_critic_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.policy.critic.q_task.parameters(), self.cfg.grad_clip_norm)
+        self.task_critic_opt.step()
+        critic, tau = self.policy.critic, self.policy.config.target_tau
+        with torch.no_grad():
+            for p, p_t in zip(critic.q_task.parameters(), critic.q_task_target.parameters()):
+                p_t.lerp_(p, tau)
+        self.task_critic_updates += 1
+        return info
+
     # ------------------------------------------------------------------ Teacher
     def teacher_update(self, rows: dict[str, Tensor]) -> dict[str, float]:
         """One Teacher step on D_E rows: InfoNCE over the K structured negatives (plus the Learner's own
@@ -189,7 +210,8 @@ class Players:
     def state_dict(self) -> dict:
         return {"learner_opt": self.learner_opt.state_dict(), "teacher_opt": self.teacher_opt.state_dict(),
                 "learner_sched": self.learner_sched.state_dict(), "teacher_sched": self.teacher_sched.state_dict(),
-                "updates": self.updates}
+                "task_critic_opt": self.task_critic_opt.state_dict(), "updates": self.updates,
+                "task_critic_updates": self.task_critic_updates}
 
     def load_state_dict(self, state: dict) -> None:
         self.learner_opt.load_state_dict(state["learner_opt"])
@@ -197,3 +219,6 @@ class Players:
         self.learner_sched.load_state_dict(state["learner_sched"])
         self.teacher_sched.load_state_dict(state["teacher_sched"])
         self.updates = state["updates"]
+        if "task_critic_opt" in state:  # checkpoints from before the extra Q_task updates lack it
+            self.task_critic_opt.load_state_dict(state["task_critic_opt"])
+            self.task_critic_updates = state["task_critic_updates"]

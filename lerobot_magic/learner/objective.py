@@ -224,7 +224,7 @@ def critic_loss(policy, batch: SegmentBatch, s: Tensor, s_next: Tensor, signal: 
         discount = bootstrap_discount(batch.num_steps, batch.terminated, c.gamma)
     beta, coupling_info = coupling_weights(p, s, batch, teacher_obs, r_teacher, signal, step)
     with torch.no_grad():
-        target_task = batch.reward + discount * p.critic.q_task_target(s_next, g_next).min(0).values
+        target_task = task_target(p, batch, s_next, g_next, discount)
         target_shaped = (batch.reward + beta * r_teacher
                          + discount * p.critic.q_shaped_target(s_next, g_next).min(0).values)
     q_task, q_shaped = p.critic.q_task(s, batch.subgoal), p.critic.q_shaped(s, batch.subgoal)
@@ -236,6 +236,25 @@ def critic_loss(policy, batch: SegmentBatch, s: Tensor, s_next: Tensor, signal: 
         **{f"coupling/{k}": v for k, v in coupling_info.items()},
     }
     return weight * (q_task_loss + q_shaped_loss), info
+
+
+def task_target(policy, batch: SegmentBatch, s_next: Tensor, g_next: Tensor, discount: Tensor) -> Tensor:
+    """Q_task's TD target: R_env + gamma^(steps) min Q_task_target(s', g'), 0 after a termination."""
+    return batch.reward + discount * policy.critic.q_task_target(s_next, g_next).min(0).values
+
+
+def task_critic_loss(policy, batch: SegmentBatch) -> tuple[Tensor, dict]:
+    """Q_task's TD loss alone, for the game's extra task-critic updates (`task_critic_updates`): no Teacher,
+    no coupling, no actor, so it costs an Eye pass and the critic, not the Muscle's VJP. Q_task is the
+    coupling's reference direction and A1's actor signal; its action gradient needs more fitting than the
+    joint update gives it (DESIGN.md "What makes grad_g Q_task informative")."""
+    p = policy
+    with torch.no_grad():
+        s, s_next = p.encode(batch.obs), p.encode(batch.next_obs)
+        g_next = batch.next_subgoal if batch.next_subgoal is not None else p.choose_subgoal(s_next)
+        target = task_target(p, batch, s_next, g_next, bootstrap_discount(batch.num_steps, batch.terminated, p.config.gamma))
+    loss = td_loss(p.critic.q_task(s, batch.subgoal), target)
+    return loss, {"critic/q_task_extra_loss": loss.item()}
 
 
 def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjective, step: int = 0,
