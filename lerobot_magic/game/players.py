@@ -178,10 +178,7 @@ class Players:
         loss.backward()
         torch.nn.utils.clip_grad_norm_(self.policy.critic.q_task.parameters(), self.cfg.grad_clip_norm)
         self.task_critic_opt.step()
-        critic, tau = self.policy.critic, self.policy.config.target_tau
-        with torch.no_grad():
-            for p, p_t in zip(critic.q_task.parameters(), critic.q_task_target.parameters()):
-                p_t.lerp_(p, tau)
+        self.policy.critic.update_targets(self.policy.config.target_tau, task_only=True)
         self.task_critic_updates += 1
         return info
 

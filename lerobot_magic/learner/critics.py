@@ -39,8 +39,10 @@ class DualCritic(nn.Module):
         self.q_shaped_target = copy.deepcopy(self.q_shaped).requires_grad_(False)
 
     @torch.no_grad()
-    def update_targets(self, tau: float) -> None:
-        for net, target in ((self.q_task, self.q_task_target), (self.q_shaped, self.q_shaped_target)):
+    def update_targets(self, tau: float, task_only: bool = False) -> None:
+        """Polyak-average the target critics towards the online ones (only Q_task's with `task_only`)."""
+        pairs = [(self.q_task, self.q_task_target)] + ([] if task_only else [(self.q_shaped, self.q_shaped_target)])
+        for net, target in pairs:
             for p, p_t in zip(net.parameters(), target.parameters()):
                 p_t.lerp_(p, tau)
 
