@@ -54,9 +54,9 @@ else
     --note="PickCube-v1, the seed-0 clean 10-demo checkpoint (37 % on these seeds), the game as shipped (decision rows, 2 Learner updates per 8-step decision, distill_weight 10, the checkpoint's own learned Teacher for A0), 50 000 env steps, evaluated every 10 000 on 30 report seeds 3 000 000...; one training seed; commands in docs/results/pickcube_n10_critic_commands.sh" \
     --runs='{"A0": "outputs/long/A0_s{seed}", "A1": "outputs/long/A1_s{seed}"}'
   .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_critic_coupling --h1_against=A1 \
-    --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10; A0_dir with --online_rows=frames --task_critic_updates=16 and a frozen transplanted Teacher (200 clean demos, or 50 adversarial ones), against the same presets with decision rows and no extra Q_task updates (pickcube_n10_bad_teacher_commands.sh); commands in docs/results/pickcube_n10_critic_commands.sh" \
-    --runs="{\"A0_dir, 200-demo clean Teacher, frame rows + 16 Q_task updates\": \"$P/A0_dir_t200_s{seed}\",
-      \"A0_dir, adversarial Teacher, frame rows + 16 Q_task updates\": \"$P/A0_dir_adv_s{seed}\",
-      \"A0_dir, 200-demo clean Teacher\": \"$Q/A0_dir_t200_s{seed}\", \"A0_dir, adversarial Teacher\": \"$Q/A0_dir_adv_s{seed}\",
-      \"A0_dir_beta1, 200-demo clean Teacher\": \"$Q/A0_dir_beta1_t200_s{seed}\", \"A1\": \"$Q/A1_s{seed}\"}"
+    --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10; A0_dir with --online_rows=frames --task_critic_updates=16 (frames+tc16) and a frozen transplanted Teacher T (trained on 200 clean demos, or on 50 adversarial ones), against the same presets with decision rows and no extra Q_task updates (pickcube_n10_bad_teacher_commands.sh); commands in docs/results/pickcube_n10_critic_commands.sh" \
+    --runs="{\"A0_dir, 200-demo T, frames+tc16\": \"$P/A0_dir_t200_s{seed}\",
+      \"A0_dir, adversarial T, frames+tc16\": \"$P/A0_dir_adv_s{seed}\",
+      \"A0_dir, 200-demo T\": \"$Q/A0_dir_t200_s{seed}\", \"A0_dir, adversarial T\": \"$Q/A0_dir_adv_s{seed}\",
+      \"A0_dir_beta1, 200-demo T\": \"$Q/A0_dir_beta1_t200_s{seed}\", \"A1\": \"$Q/A1_s{seed}\"}"
 fi
