@@ -13,6 +13,8 @@ Per decision it records
                         pulled back through the Muscle, as the coupling sees it) and v_oracle = J^T (tau_E - tau)
                         (the direction A4's oracle Teacher gives): does the Teacher point where the expert is?
   critic_cos            cos(grad_g Q_task, v_oracle): does the task critic?
+  critic_cos_position   the same for the translation part alone, critic_cos_rotation for the rotation part;
+  critic_gripper_agrees grad_g Q_task's gripper component has v_oracle's sign (which part of the chart is wrong?)
   beta                  the checkpoint's coupling at (s, g) (after its warm-up)
   subgoal_error_m       |x_g - x_g_expert|: how far the Learner's subgoal lies from the expert's
 and summarises them over all decisions, over those "off plan" (the Learner's subgoal more than 2 cm from the
@@ -92,6 +94,9 @@ def score_decision(policy, decision, tau_expert: torch.Tensor, direction_times: 
     return {"ranks_expert_higher": bool(r_expert[0] > r_learner[0]),
             "r_teacher_learner": float(r_learner[0]), "r_teacher_expert": float(r_expert[0]),
             "teacher_cos": float(cosine(v_teacher, v_oracle)[0]), "critic_cos": float(cosine(grad_q, v_oracle)[0]),
+            "critic_cos_position": float(cosine(grad_q[:, :3], v_oracle[:, :3])[0]),
+            "critic_cos_rotation": float(cosine(grad_q[:, 3:6], v_oracle[:, 3:6])[0]),
+            "critic_gripper_agrees": bool(grad_q[0, 6] * v_oracle[0, 6] > 0),
             "teacher_critic_cos": float(cosine(v_teacher, grad_q)[0]), "beta": float(beta[0]),
             "subgoal_error_m": float((g[0, :3] - g_expert[0, :3]).norm()) * c.position_scale, **at_times}
 
@@ -169,6 +174,8 @@ def summarise(rows: list[dict]) -> dict:
                 "teacher_cos_positive": round(float((col("teacher_cos") > 0).mean()), 3),
                 "critic_cos_mean": round(float(col("critic_cos").mean()), 3),
                 "critic_cos_positive": round(float((col("critic_cos") > 0).mean()), 3),
+                **{f"{k}_mean": round(float(col(k).mean()), 3) for k in
+                   ("critic_cos_position", "critic_cos_rotation", "critic_gripper_agrees") if k in selected[0]},
                 "teacher_critic_cos_mean": round(float(col("teacher_critic_cos").mean()), 3),
                 "beta_mean": round(float(col("beta").mean()), 4),
                 # does beta_t fall where the Teacher is wrong? its mean where the Teacher's direction points

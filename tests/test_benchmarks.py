@@ -128,12 +128,24 @@ def test_teacher_on_policy_scores_a_teacher_that_points_at_the_expert_as_right()
     expected_error = float((decision.subgoal[0, :3] - tau_expert[0, -1, :3]).norm()) * policy.config.position_scale
     assert row["subgoal_error_m"] == pytest.approx(expected_error, rel=1e-5)
     assert row["ranks_expert_higher"] == (row["r_teacher_expert"] > row["r_teacher_learner"])
+    # the critic's cosine per part of the chart: a critic whose gradient is reversed is wrong in every part
+    gradient = policy.critic.task_value_gradient
+    torch.manual_seed(1)
+    forward = teacher_on_policy.score_decision(policy, decision, tau_expert)
+    policy.critic.task_value_gradient = lambda s, g: -gradient(s, g)
+    torch.manual_seed(1)
+    reverse = teacher_on_policy.score_decision(policy, decision, tau_expert)
+    policy.critic.task_value_gradient = gradient
+    for part in ("critic_cos", "critic_cos_position", "critic_cos_rotation"):
+        assert reverse[part] == pytest.approx(-forward[part], abs=1e-5) and -1.0 <= forward[part] <= 1.0, part
+    assert reverse["critic_gripper_agrees"] != forward["critic_gripper_agrees"]
     rows = [{"episode": 0, "succeeded": True, "grasped": False, **row},
             {"episode": 1, "succeeded": False, "grasped": True, **row, "teacher_cos": -1.0}]
     summary = teacher_on_policy.summarise(rows)
     assert summary["episodes"] == 2 and summary["succeeded"] == 1
     assert summary["failed_episodes"]["teacher_cos_mean"] == -1.0 and summary["before_grasp"]["teacher_cos_mean"] == 1.0
     assert summary["all"]["teacher_cos_positive"] == 0.5 and "teacher_cos_t0.5_mean" in summary["all"]
+    assert summary["all"]["critic_gripper_agrees_mean"] == float(row["critic_gripper_agrees"])
 
 
 def test_gather_games_reports_mean_and_std_over_seeds_and_names_unfinished_runs(tmp_path, monkeypatch):
