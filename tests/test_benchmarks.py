@@ -270,3 +270,33 @@ def test_libero_harness_gather_only_reports_what_exists_and_names_what_is_missin
     # games with another distillation weight are other runs: their own folders, never the default's reused
     args.distill_weight = 300.0
     assert "game_task0_clean_A1_distill300_s0" in [Path(m).name for m in libero_object.run(args, "test")["missing"]]
+
+
+def test_critic_probe_puts_the_subgoal_in_each_objects_frame():
+    """critic_probe's `eye+frames` input: the anchors are the layout's objects and goal relative to the TCP in
+    segment units, and the critic's gradient w.r.t. the subgoal flows through g - anchor as well as through g."""
+    import critic_probe
+    import torch
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_policy
+
+    from conftest import TINY_POLICY
+    from lerobot_magic.envs.maniskill import OBS_ENV_STATE, OBS_TCP_POSE
+    from lerobot_policy_magic import MagicConfig
+
+    meta = LeRobotDatasetMetadata("local/pickcube_state", root=STATE_DATASET)
+    policy = make_policy(MagicConfig(**TINY_POLICY), ds_meta=meta)
+    assert [kind for _, kind in policy.env_state_layout][:1] == ["cube_pose"]
+    tcp = torch.tensor([[0.1, 0.0, 0.2, 1.0, 0.0, 0.0, 0.0]])
+    width = policy.config.input_features[OBS_ENV_STATE].shape[0]
+    env_state = torch.zeros(1, width)
+    env_state[0, :3] = torch.tensor([0.1, 0.05, 0.02])  # the cube's position
+    anchors = critic_probe.anchors_of(policy, {OBS_TCP_POSE: tcp, OBS_ENV_STATE: env_state})
+    scale = policy.config.position_scale
+    torch.testing.assert_close(anchors[0, 0], torch.tensor([0.0, 0.05, -0.18]) / scale)
+    torch.manual_seed(0)
+    s, g = torch.zeros(1, 8), torch.zeros(1, 10)
+    for frames in (True, False):  # only the frames input reads where the objects are
+        critic = critic_probe.ProbeCritic(8, anchors.shape[1], 16, frames=frames)
+        moved = critic(s, anchors + 1.0, g) - critic(s, anchors, g)
+        assert bool(moved.abs().max() > 1e-6) == frames
