@@ -91,6 +91,7 @@ def probe_game(cfg: CriticProbeConfig, game_dir: Path, heldout: dict) -> dict:
 
     from lerobot_magic import se3
     from lerobot_magic.game.checkpoint import load_game_state
+    from lerobot_magic.game.config import GameConfig
     from lerobot_magic.game.players import Players
     from lerobot_magic.learner.objective import SegmentBatch, bootstrap_discount
     from lerobot_magic.segments import canonical_subgoal, tangent_covector
@@ -102,8 +103,7 @@ def probe_game(cfg: CriticProbeConfig, game_dir: Path, heldout: dict) -> dict:
     pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(model_dir))
     saved = load_game_state(ckpt)
     game_cfg = saved["config"]
-    players = Players.__new__(Players)  # only its observation pipeline
-    players.preprocessor = pre
+    players = Players(policy, pre, GameConfig(teacher="none"))  # for its observation pipeline (policy_obs)
 
     def rows_of(state: dict) -> dict:
         return {k: v[: state["size"]] for k, v in state["storage"].items()}
