@@ -324,11 +324,14 @@ def test_magic_finetune_plays_on_the_fake_ur3e_with_a_persons_takeovers(ur3e_run
     # the person held (+1, 0, -0.5) and "close": their targets walk along +x and down, the gripper closed
     n = int(online["num_steps"][first])
     # How far the targets walk depends on how far the fake arm moved in wall-clock time between reads (it was
-    # 2.7 mm beside two training jobs, more when idle), so the check is the direction and that it never goes back.
+    # 2.7 mm beside two training jobs, more when idle), so the check is the direction and that it never goes back
+    # by more than a fraction of a millimetre: each target is the *actual* TCP plus the step, and under CPU load the
+    # adapter's 0.2 s command timeout can fire between two reads (servoStop: the arm holds where its joints are, and
+    # streaming restarts from there), which once put a target 0.2 mm behind the one before.
     targets = online["tau"][first, :n, :3] * game.policy.config.position_scale
     walk = targets[-1] - targets[0]
     assert n >= 2 and walk[0] > 0.001 and walk[2] < -0.0005 and abs(walk[1]) < 0.5 * walk[0]
-    assert (targets[1:, 0] - targets[:-1, 0] > -1e-4).all()
+    assert (targets[1:, 0] - targets[:-1, 0] > -5e-4).all()
     assert (online["tau"][first, :n, 9] == -1.0).all()
     assert FakeRTDE.shared().controller.servo_commands > before and not person.is_connected  # closed by the game
     assert (tmp_path / "game" / "summary.json").exists()
