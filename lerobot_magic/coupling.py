@@ -2,8 +2,9 @@
 
 Every coupling is a pure function of per-sample tensors, so it can be tested on hand-built vectors:
   agreement (MAGIC, Eq. 2)  beta = max(0, cos(grad_g Q_task, v_T) - m) / (1 - m),  v_T = J^T v~_T,
-                           m = `margin` (0: Eq. 2 as printed; the default 1/sqrt(7) is the spread of a
-                           random cosine in the 7-D tangent: unrelated directions give beta 0.052 on average, not 0.156)
+                           m = `margin` (0: Eq. 2 as printed; the default 1/sqrt(d) is the spread of a random
+                           cosine in the d-D part of the tangent read, 1/sqrt(7) for all of it: unrelated directions
+                           then give beta 0.052 on average, not 0.156)
   threshold (A5)           beta = 1[R_T > threshold]
   advantage (A6)           beta = sigmoid((Q_task(s, g + eps v_T/|v_T|) - Q_task(s, g)) / temperature)
   fixed                    beta = beta_fixed

@@ -83,6 +83,36 @@ def interpolation_prior(tcp_pose: Tensor, g: Tensor, horizon: int) -> Tensor:
 
 
 TANGENT_DIM = 7  # translation (3), rotation so(3) (3), gripper (1): the directions a subgoal can move
+# Which parts of a subgoal the task critic's action gradient is read in (`critic_gradient_parts`): its rotation
+# gradient pointed against the expert's on the Learner's states (cosine -0.35 on PickCube, DESIGN.md).
+CRITIC_GRADIENT_PARTS = {"all": ("translation", "rotation", "gripper"), "translation_gripper": ("translation", "gripper")}
+TANGENT_PARTS = {"translation": slice(0, 3), "rotation": slice(3, 6), "gripper": slice(6, 7)}
+SUBGOAL_PARTS = {"translation": slice(0, 3), "rotation": slice(3, 9), "gripper": slice(9, 10)}
+
+
+def _parts_of(parts: str) -> tuple[str, ...]:
+    if parts not in CRITIC_GRADIENT_PARTS:
+        raise ValueError(f"critic_gradient_parts must be one of {sorted(CRITIC_GRADIENT_PARTS)}; got {parts!r}")
+    return CRITIC_GRADIENT_PARTS[parts]
+
+
+def tangent_parts(covector: Tensor, parts: str) -> Tensor:
+    """A 7-D tangent covector with the parts outside `parts` set to 0, so a cosine compares only those."""
+    keep = torch.zeros(TANGENT_DIM, dtype=torch.bool, device=covector.device)
+    for name in _parts_of(parts):
+        keep[TANGENT_PARTS[name]] = True
+    return covector * keep
+
+
+def tangent_parts_dim(parts: str) -> int:
+    return sum(TANGENT_PARTS[name].stop - TANGENT_PARTS[name].start for name in _parts_of(parts))
+
+
+def subgoal_with_gradient_in(g: Tensor, parts: str) -> Tensor:
+    """g unchanged in value, with the gradient stopped in the parts outside `parts`: a critic climbed at it moves
+    only those parts, and the others follow the actor's other terms (the flow's distillation)."""
+    keep = set(_parts_of(parts))
+    return torch.cat([g[..., sl] if name in keep else g[..., sl].detach() for name, sl in SUBGOAL_PARTS.items()], -1)
 
 
 def canonical_subgoal(g: Tensor) -> Tensor:

@@ -16,8 +16,9 @@ from lerobot_magic.game.players import Players
 from lerobot_magic.game.presets import build_configs
 from lerobot_magic.game.replay import demo_transitions
 from lerobot_magic.learner.objective import (LearnerObjective, SegmentBatch, actor_loss, bootstrap_discount,
-                                             critic_loss, learner_loss, segment_outcome, task_critic_loss)
-from lerobot_magic.segments import canonical_subgoal, tangent_covector
+                                             coupling_beta_at, critic_loss, learner_loss, segment_outcome,
+                                             task_critic_loss)
+from lerobot_magic.segments import canonical_subgoal, subgoal_with_gradient_in, tangent_covector, tangent_parts
 from lerobot_magic.teacher.signal import NoTeacher, OracleTeacher, teacher_signal
 from lerobot_policy_magic import MagicConfig
 
@@ -279,6 +280,64 @@ def test_subgoals_are_scored_as_executed_and_compared_in_the_tangent_chart():
     assert torch.allclose(tangent_covector(g0, move), torch.tensor([[2.0, 0, 0, 0, 0, 0, -1.0]]), atol=1e-6)
 
 
+class Linear(torch.nn.Module):
+    """A twin critic linear in the subgoal: Q = <w, g>, so grad_g Q = w everywhere."""
+
+    def __init__(self, w):
+        super().__init__()
+        self.w = w
+
+    def forward(self, s, g):
+        return (g @ self.w).expand(2, s.shape[0])
+
+
+def test_the_critics_gradient_is_read_only_in_the_chosen_parts(tiny, state_dataset_root):
+    """critic_gradient_parts="translation_gripper": the agreement coupling's cosine and the fql actor's -Q step
+    read grad_g Q_task in translation and gripper only; rotation follows the flow. A Teacher that agrees with the
+    critic in translation and opposes it in rotation is then trusted (beta 1) where the whole chart rejects it."""
+    policy, pre = tiny
+    policy = copy.deepcopy(policy)
+    g = torch.tensor([[0.1, 0.2, -0.1, 1.0, 0, 0, 0, 1.0, 0, 1.0]], requires_grad=True)
+    kept = subgoal_with_gradient_in(g, "translation_gripper")
+    assert torch.equal(kept, g)
+    kept.sum().backward()
+    assert g.grad[0, 3:9].abs().max() == 0 and (g.grad[0, [0, 1, 2, 9]] == 1).all()
+    assert tangent_parts(torch.arange(1.0, 8.0), "translation_gripper").tolist() == [1, 2, 3, 0, 0, 0, 7]
+    # the coupling: translation agrees (+x), rotation (the second column's z, a turn about x) opposes, 3x stronger
+    w_critic = torch.tensor([1.0, 0, 0, 0, 0, 0, 0, 0, 3.0, 0])
+    v_teacher = torch.tensor([[1.0, 0, 0, 0, 0, 0, 0, 0, -3.0, 0]])
+    policy.critic.q_task = Linear(w_critic)
+    s = torch.zeros(1, policy.config.feature_dim)
+    betas = {}
+    for parts in ("all", "translation_gripper"):
+        policy.use_config(dataclasses.replace(policy.config, critic_gradient_parts=parts, warmup_steps=0))
+        betas[parts] = coupling_beta_at(policy, s, g.detach(), v_teacher, torch.zeros(1), step=10).item()
+    assert betas == {"all": 0.0, "translation_gripper": pytest.approx(1.0)}
+    # the actor: a critic that reads only the rotation moves the one-step policy in "all", not otherwise
+    policy.critic.q_task = policy.critic.q_shaped = Linear(torch.tensor([0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0]))
+    batch = hand_batch(policy, B=8)
+    s = policy.encode(batch.obs).detach()
+    objective = LearnerObjective(actor="fql", distill_weight=0.0)
+    grads = {}
+    for parts in ("all", "translation_gripper"):
+        policy.use_config(dataclasses.replace(policy.config, critic_gradient_parts=parts))
+        policy.brain.one_step.zero_grad()
+        actor_loss(policy, batch, s, objective)[0].backward()
+        grads[parts] = sum(p.grad.abs().sum().item() for p in policy.brain.one_step.parameters() if p.grad is not None)
+    assert grads["all"] > 1e-3 and grads["translation_gripper"] == 0.0
+    # the game sets it, and the margin becomes the new part's own random-cosine spread 1/sqrt(4)
+    base = dict(dataset_root=state_dataset_root, num_demos=2)
+    default = MagicConfig(**TINY_POLICY)
+    assert default.agreement_margin == pytest.approx(7 ** -0.5)
+    _, built, _ = build_configs(GameConfig(preset="A0", critic_gradient_parts="translation_gripper", **base), default)
+    assert built.critic_gradient_parts == "translation_gripper" and built.agreement_margin == pytest.approx(0.5)
+    assert build_configs(GameConfig(preset="A0", **base), default)[1].critic_gradient_parts == "all"
+    with pytest.raises(ValueError, match="critic_gradient_parts"):
+        GameConfig(preset="A0", critic_gradient_parts="rotation", **base).validate()
+    with pytest.raises(ValueError, match="critic_gradient_parts"):
+        MagicConfig(**TINY_POLICY, critic_gradient_parts="gripper")
+
+
 def test_teacher_signals():
     tau, other = torch.randn(3, 16, 10), torch.randn(3, 16, 10)
     oracle = OracleTeacher(reward_clip=5.0)
@@ -359,6 +418,7 @@ def test_presets_build_new_configs_and_keep_the_architecture(tiny):
 def test_best_of_n_acting_picks_the_highest_q_shaped(tiny):
     policy, _ = tiny
     policy = copy.deepcopy(policy)
+    torch.manual_seed(1)  # the states and target do not depend on which tests ran before
     target = canonical_subgoal(torch.randn(1, 10))
 
     class Closeness(torch.nn.Module):  # Q_shaped = -|g - target|^2 on both heads
@@ -373,7 +433,7 @@ def test_best_of_n_acting_picks_the_highest_q_shaped(tiny):
     torch.manual_seed(0)
     best = policy.choose_subgoal(s)
     assert best.shape == one.shape == (64, 10)
-    assert torch.allclose(best, canonical_subgoal(best))  # candidates are canonical too
+    assert torch.allclose(best, canonical_subgoal(best), atol=1e-6)  # candidates are canonical too (to round-off)
     distance = lambda g: (g - target).pow(2).sum(-1)  # noqa: E731
     assert distance(best).mean() < distance(one).mean()
 

@@ -13,6 +13,7 @@ from lerobot_magic.data.shipped import missing_dataset_hint, shipped_dataset
 from lerobot_magic.game.segment_env import REWARD_MODES
 from lerobot_magic.learner.objective import ACTORS  # FQL on Q_shaped, ISFM, or BC on D_E (A9, A10)
 from lerobot_magic.robots.so101.arm import SO101Safety
+from lerobot_magic.segments import CRITIC_GRADIENT_PARTS
 from lerobot_magic.teacher.signal import TEACHER_SIGNALS as TEACHERS  # learned, scripted expert (A4), none
 QUERIES = ("none", "random", "thrifty", "dagger")  # when the scripted expert is asked (see interventions.py)
 SUCCESS_JOINS = ("off", "frames", "decisions")  # how the game's own successful episodes join D_E
@@ -100,6 +101,10 @@ class GameConfig:
     # fql actor: weight of the Teacher's direction v_T (pulled back to the subgoal, gated by beta_t) in the one-step
     # policy's update; 0: the Teacher acts only through the reward Q_shaped learns (the paper as printed)
     teacher_direction_weight: float = 0.0
+    # The parts of the subgoal grad_g Q_task is read in, by the agreement coupling's cosine and the fql actor's -Q
+    # step (segments.CRITIC_GRADIENT_PARTS: "all", "translation_gripper"); None keeps the checkpoint's own. Changing
+    # it resets the coupling's margin to the new part's own random-cosine spread 1/sqrt(d) (DESIGN.md).
+    critic_gradient_parts: str | None = None
     alpha: float = 1.0  # isfm actor: entropy temperature (> 0, Proposition 1) ...
     alpha_relative: bool = True  # ... in units of the batch's mean spread (std) of Q among a state's candidates
     actor_candidates: int = 4  # isfm actor: Brain samples per state weighed against the buffer's subgoal
@@ -197,6 +202,9 @@ class GameConfig:
             raise ValueError(f"--online_rows=frames builds rows from the executed steps alone: it needs the sparse "
                              f"reward and a Teacher that does not read the expert's lookahead (got --env.reward="
                              f"{self.env.reward}, --teacher={self.teacher}); use --online_rows=decisions")
+        if self.critic_gradient_parts not in (None, *CRITIC_GRADIENT_PARTS):
+            raise ValueError(f"--critic_gradient_parts must be one of {sorted(CRITIC_GRADIENT_PARTS)} (or unset: the "
+                             f"checkpoint's own); got {self.critic_gradient_parts!r}")
         if self.num_demos is not None and self.num_demos < 1:
             raise ValueError(f"--num_demos must be >= 1 or None; got {self.num_demos}")
         if not 0.0 <= self.demo_fraction <= 1.0:

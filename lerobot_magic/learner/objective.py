@@ -30,7 +30,8 @@ from lerobot_magic.envs.maniskill import ACTION, OBS_TCP_POSE
 from lerobot_magic.learner.brain import importance_weights
 from lerobot_magic.learner.critics import td_loss
 from lerobot_magic.nn import frozen
-from lerobot_magic.segments import actions_to_segment, subgoal_of, tangent_covector
+from lerobot_magic.segments import (actions_to_segment, subgoal_of, subgoal_with_gradient_in, tangent_covector,
+                                    tangent_parts)
 from lerobot_magic.teacher.signal import TeacherSignal
 
 ACTORS = ("bc", "fql", "isfm")
@@ -182,14 +183,15 @@ def coupling_beta_at(policy, s: Tensor, g: Tensor, v_t: Tensor | None, r_teacher
     inputs = CouplingInputs(teacher_reward=r_teacher, subgoal=g)
     if v_t is not None:
         grad_q = policy.critic.task_value_gradient(s, g)
-        if c.coupling == "agreement":  # the cosine of real motions: both covectors in the 7-D tangent chart
-            v_t, grad_q = tangent_covector(g, v_t), tangent_covector(g, grad_q)
+        if c.coupling == "agreement":  # the cosine of real motions: both covectors in the tangent chart's parts
+            v_t = tangent_parts(tangent_covector(g, v_t), c.critic_gradient_parts)
+            grad_q = tangent_parts(tangent_covector(g, grad_q), c.critic_gradient_parts)
         inputs.teacher_direction, inputs.grad_q_task = v_t, grad_q
         inputs.q_task = lambda g_: policy.critic.q_task(s, g_).min(0).values
     return coupling_beta(
         c.coupling, inputs, step=step, warmup_steps=c.warmup_steps, beta_0=c.beta_0,
         threshold=c.coupling_threshold, step_size=c.coupling_step_size, temperature=c.coupling_temperature,
-        margin=c.coupling_margin, beta_fixed=c.beta_fixed,
+        margin=c.agreement_margin, beta_fixed=c.beta_fixed,
     )
 
 
@@ -284,7 +286,8 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
     critic = p.critic.q_task if objective.actor_critic == "task" else p.critic.q_shaped
     if objective.actor == "fql":
         with frozen(critic):
-            heads = critic(s_c, g_mu)
+            # The -Q step moves only the parts of the subgoal the critic's gradient is trusted in (critic_gradient_parts).
+            heads = critic(s_c, subgoal_with_gradient_in(g_mu, p.config.critic_gradient_parts))
             q = heads.min(0).values if objective.actor_q == "min" else heads.mean(0)
         # Dividing by mean |Q| (detached) makes the distillation weight mean the same at any reward scale.
         q_loss = -q.mean() / q.abs().mean().detach().clamp_min(1e-6)

@@ -11,7 +11,7 @@ from lerobot.optim import AdamWConfig
 from lerobot_magic.coupling import COUPLINGS
 from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_IMAGES_PREFIX, OBS_STATE, OBS_TCP_POSE, TASKS
 from lerobot_magic.observation import RAW_WIDTH, layout_from_names
-from lerobot_magic.segments import ACTION_DIM
+from lerobot_magic.segments import ACTION_DIM, CRITIC_GRADIENT_PARTS, tangent_parts_dim
 
 
 @PreTrainedConfig.register_subclass("magic")
@@ -78,10 +78,14 @@ class MagicConfig(PreTrainedConfig):
     coupling: str = "agreement"  # one of lerobot_magic.coupling.COUPLINGS
     beta_0: float = 0.5  # beta during warm-up
     warmup_steps: int = 1000  # N_warm, in Learner updates
-    # agreement: cosines below this count as no agreement. 1/sqrt(7) = the std of the cosine between
-    # unrelated directions in the 7-D subgoal tangent; 0 is Eq. 2 as printed, whose beta is 0.156 on
-    # average for a Teacher unrelated to Q_task (DESIGN.md, "Coupling").
-    coupling_margin: float = 7 ** -0.5
+    # agreement: cosines below this count as no agreement. None: 1/sqrt(d), the std of the cosine between
+    # unrelated directions in the d-D part of the subgoal tangent the cosine is taken in (1/sqrt(7) = 0.378 for the
+    # whole chart); 0 is Eq. 2 as printed, whose beta is 0.156 on average for a Teacher unrelated to Q_task
+    # (DESIGN.md, "Coupling").
+    coupling_margin: float | None = None
+    # The parts of the subgoal's tangent (segments.CRITIC_GRADIENT_PARTS) grad_g Q_task is read in, by the agreement
+    # coupling's cosine and the game's fql actor: "all", or "translation_gripper" (rotation follows the flow alone).
+    critic_gradient_parts: str = "all"
     coupling_threshold: float = 0.0  # A5: trust when R_T > this
     coupling_step_size: float = 0.1  # A6: subgoal step along v_T when measuring the advantage
     coupling_temperature: float = 0.1  # A6: sigmoid temperature of the advantage
@@ -116,8 +120,11 @@ class MagicConfig(PreTrainedConfig):
             raise ValueError(f"brain_actor must be 'flow' or 'one_step'; got {self.brain_actor!r}")
         if not 0.0 < self.teacher_direction_time < 1.0:
             raise ValueError(f"teacher_direction_time must be in (0, 1); got {self.teacher_direction_time}")
-        if not 0.0 <= self.coupling_margin < 1.0:
-            raise ValueError(f"coupling_margin must be in [0, 1); got {self.coupling_margin}")
+        if self.coupling_margin is not None and not 0.0 <= self.coupling_margin < 1.0:
+            raise ValueError(f"coupling_margin must be None or in [0, 1); got {self.coupling_margin}")
+        if self.critic_gradient_parts not in CRITIC_GRADIENT_PARTS:
+            raise ValueError(f"critic_gradient_parts must be one of {sorted(CRITIC_GRADIENT_PARTS)}; "
+                             f"got {self.critic_gradient_parts!r}")
         if self.subgoal_candidates < 1:
             raise ValueError(f"subgoal_candidates must be >= 1; got {self.subgoal_candidates}")
         if self.eye_backbone not in ("state", "cnn", "vc1"):
@@ -136,6 +143,13 @@ class MagicConfig(PreTrainedConfig):
             raise ValueError(f"position_scale must be > 0; got {self.position_scale}")
 
     # --- what lerobot-train loads per sample ---
+    @property
+    def agreement_margin(self) -> float:
+        """The agreement coupling's margin: as set, or the spread of a random cosine in the parts it reads."""
+        if self.coupling_margin is not None:
+            return self.coupling_margin
+        return tangent_parts_dim(self.critic_gradient_parts) ** -0.5
+
     @property
     def observation_delta_indices(self) -> list[int]:
         # s_t and the state of the next decision: one decision-level transition for the critics
