@@ -5,7 +5,7 @@
 # checkpoints and transplanted Teachers of pickcube_n10_bad_teacher_commands.sh (steps prep, games, good), whose games
 # at the report seeds are the "all parts" baselines. Steps, from the repository root (1 thread each):
 #   bash docs/results/pickcube_n10_critic_parts_commands.sh tune            (tuning seeds 1 000 000..., seed 0)
-#   bash docs/results/pickcube_n10_critic_parts_commands.sh report A & bash ... report B
+#   bash docs/results/pickcube_n10_critic_parts_commands.sh report & bash ... report   (lanes share one queue)
 #   bash docs/results/pickcube_n10_critic_parts_commands.sh gather
 export OMP_NUM_THREADS=1
 step=$1 lane=$2
@@ -30,12 +30,14 @@ if [ "$step" = tune ]; then  # against outputs/frames/tune/A1_dec_u2 (pickcube_n
   tune A1_tg --policy.path=$(L 0) --preset=A1 $TG
   tune A0_dir_t200_tg --policy.path=$B/ckpt_t200_s0 --preset=A0_dir --teacher_lr=0 $TG
   tune A0_dir_t200 --policy.path=$B/ckpt_t200_s0 --preset=A0_dir --teacher_lr=0
-elif [ "$step" = report ]; then
-  A1() { report A1_tg_s$1 A1 $(L $1) $1; }
-  DIR() { report A0_dir_$2_tg_s$1 A0_dir $B/ckpt_$2_s$1 $1 --teacher_lr=0; }
-  BETA1() { report A0_dir_beta1_adv_tg_s$1 A0_dir_beta1 $B/ckpt_adv_s$1 $1 --teacher_lr=0; }
-  if [ "$lane" = A ]; then A1 0; DIR 0 t200; DIR 0 adv; A1 1; DIR 1 t200; BETA1 0
-  else DIR 1 adv; A1 2; DIR 2 t200; DIR 2 adv; BETA1 1; BETA1 2; fi
+elif [ "$step" = report ]; then  # one queue: each lane claims the next unclaimed game (mkdir is atomic)
+  mkdir -p outputs/parts/claims  # a stopped lane leaves its claim: remove that folder to run the game again
+  claim() { mkdir outputs/parts/claims/$1 2>/dev/null; }
+  A1() { claim A1_tg_s$1 && report A1_tg_s$1 A1 $(L $1) $1; }
+  DIR() { claim A0_dir_$2_tg_s$1 && report A0_dir_$2_tg_s$1 A0_dir $B/ckpt_$2_s$1 $1 --teacher_lr=0; }
+  BETA1() { claim A0_dir_beta1_adv_tg_s$1 && report A0_dir_beta1_adv_tg_s$1 A0_dir_beta1 $B/ckpt_adv_s$1 $1 --teacher_lr=0; }
+  for s in 0 1 2; do A1 $s; DIR $s t200; DIR $s adv; done
+  for s in 0 1 2; do BETA1 $s; done
 else
   P=outputs/parts/games Q=$B/games
   .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_critic_parts --h1_against=A1 \

@@ -264,7 +264,7 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
     """The Brain's loss: flow matching on the expert rows' subgoals (behaviour cloning, every actor) and
     the one-step policy's distillation to the flow, plus by actor
       "fql":  -Q_shaped(s, mu(s, z)) / mean|Q_shaped| (the critic frozen; Park et al. 2025's actor; Q_task where
-              no Teacher shapes, `actor_critic`), and
+              no Teacher shapes, `actor_critic`; moving only the subgoal's `critic_gradient_parts`), and
               with `teacher_direction_weight` w > 0 and a `signal`: -w beta_t <v_T, mu(s, z)> / mean|v_T|,
               v_T the Teacher's direction pulled back at (s, mu(s, z)), beta_t the coupling there;
       "isfm": importance-sampling flow matching over the row's subgoal and M flow samples, weighted by
@@ -286,7 +286,7 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
     critic = p.critic.q_task if objective.actor_critic == "task" else p.critic.q_shaped
     if objective.actor == "fql":
         with frozen(critic):
-            # The -Q step moves only the parts of the subgoal the critic's gradient is trusted in (critic_gradient_parts).
+            # The -Q step moves only the parts of the subgoal whose critic gradient is trusted (critic_gradient_parts).
             heads = critic(s_c, subgoal_with_gradient_in(g_mu, p.config.critic_gradient_parts))
             q = heads.min(0).values if objective.actor_q == "min" else heads.mean(0)
         # Dividing by mean |Q| (detached) makes the distillation weight mean the same at any reward scale.
