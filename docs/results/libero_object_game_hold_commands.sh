@@ -44,3 +44,15 @@ $H3 --seeds='[0,1,2]' --variants='[clean]' --bad_teachers='[adversarial]' --on_p
 # 6. gather the three seeds (starts nothing); this replaced the two-seed files of step 4
 $B --distill_weight=300 --tasks='[0]' --seeds='[0,1,2]' --variants='[clean]' --bad_teachers='[adversarial]' \
    --on_policy_episodes=10 --presets='[A1,A0,A0_beta1]' --gather_only=true --output_dir=docs/results --name=libero_object_game_hold
+# 7. (2026-12-20) tasks 1 and 2, training seed 0, the protocol of step 5: datasets and offline runs, the games, beta_t;
+#    one lane per task side by side (seeds 1 and 2 were not run for the CPU: the same calls with --seeds=[1] / [2])
+for T in 1 2; do (
+  s=0
+  $H --tasks="[$T]" --variants='[clean]' --seeds="[$s]" --presets='[]' --name=_t${T}s${s}
+  $H --tasks="[$T]" --variants='[adversarial]' --seeds="[$s]" --presets='[]' --name=_t${T}s${s}adv
+  $H --distill_weight=300 --tasks="[$T]" --seeds="[$s]" --variants='[clean]' --presets='[A1,A0]' --name=_t${T}g$s
+  $H --distill_weight=300 --tasks="[$T]" --seeds="[$s]" --variants='[]' --bad_teachers='[adversarial]' --presets='[A0]' --name=_t${T}g${s}adv
+  $H --distill_weight=300 --tasks="[$T]" --seeds="[$s]" --variants='[clean]' --bad_teachers='[adversarial]' --on_policy_episodes=10 --presets='[]' --name=_t${T}beta$s
+) & done; wait
+$B --distill_weight=300 --tasks='[1,2]' --seeds='[0]' --variants='[clean]' --bad_teachers='[adversarial]' \
+   --on_policy_episodes=10 --presets='[A1,A0]' --gather_only=true --output_dir=docs/results --name=libero_object_game_hold_tasks12

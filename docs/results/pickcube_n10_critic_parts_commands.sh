@@ -6,7 +6,7 @@
 # at the report seeds are the "all parts" baselines. Steps, from the repository root (1 thread each):
 #   bash docs/results/pickcube_n10_critic_parts_commands.sh tune            (tuning seeds 1 000 000..., seed 0)
 #   bash docs/results/pickcube_n10_critic_parts_commands.sh report & bash ... report   (lanes share one queue)
-#   bash docs/results/pickcube_n10_critic_parts_commands.sh gather
+#   bash docs/results/pickcube_n10_critic_parts_commands.sh beta; bash ... on_policy; bash ... gather
 export OMP_NUM_THREADS=1
 step=$1 lane=$2
 B=outputs/badteacher
@@ -38,6 +38,21 @@ elif [ "$step" = report ]; then  # one queue: each lane claims the next unclaime
   BETA1() { claim A0_dir_beta1_adv_tg_s$1 && report A0_dir_beta1_adv_tg_s$1 A0_dir_beta1 $B/ckpt_adv_s$1 $1 --teacher_lr=0; }
   for s in 0 1 2; do A1 $s; DIR $s t200; DIR $s adv; done
   for s in 0 1 2; do BETA1 $s; done
+elif [ "$step" = beta ]; then  # beta's mean over the logged updates after the 200 warm-up ones, per seed (DESIGN.md)
+  .venv/bin/python - <<'PY'
+import json
+for teacher in ("t200", "adv"):
+    for label, pattern in (("all parts", "outputs/badteacher/games/A0_dir_%s_s%d"), ("tg", "outputs/parts/games/A0_dir_%s_tg_s%d")):
+        per_seed = []
+        for seed in range(3):
+            rows = [json.loads(line) for line in open(pattern % (teacher, seed) + "/metrics.jsonl")]
+            betas = [r["coupling/beta_mean"] for r in rows if "coupling/beta_mean" in r and r["update"] > 200]
+            per_seed.append(round(sum(betas) / len(betas), 3))
+        print(teacher, label, per_seed)
+PY
+elif [ "$step" = on_policy ]; then  # the tuned A1 game's critic per part of the chart, on the Learner's own states
+  .venv/bin/python benchmarks/teacher_on_policy.py --checkpoints="[$T/A1_tg/checkpoints/last/pretrained_model]" \
+    --episodes=30 --output_dir=outputs/parts --name=parts_A1_tg --progress=false
 else
   P=outputs/parts/games Q=$B/games
   .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_critic_parts --h1_against=A1 \
