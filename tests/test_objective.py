@@ -219,6 +219,12 @@ def test_without_a_teacher_the_actor_climbs_q_task_not_an_inherited_q_shaped(tin
         player_policy = copy.deepcopy(policy)
         player_policy.use_config(config)
         assert Players(player_policy, pre, game).objective.actor_critic == expected, preset
+    game, config, _ = build_configs(GameConfig(preset="A0", actor_critic="task", **base), policy.config)
+    player_policy = copy.deepcopy(policy)
+    player_policy.use_config(config)
+    assert Players(player_policy, pre, game).objective.actor_critic == "task"  # chosen: a Teacher-guided game on Q_task
+    with pytest.raises(ValueError, match="actor_critic"):
+        GameConfig(preset="A0", actor_critic="teacher", **base).validate()
 
 
 def test_the_teachers_direction_moves_the_one_step_policy_towards_the_expert_as_far_as_beta_trusts_it(tiny):

@@ -105,6 +105,10 @@ class GameConfig:
     # step (segments.CRITIC_GRADIENT_PARTS: "all", "translation_gripper"); None keeps the checkpoint's own. Changing
     # it resets the coupling's margin to the new part's own random-cosine spread 1/sqrt(d) (DESIGN.md).
     critic_gradient_parts: str | None = None
+    # The critic the fql actor climbs (isfm: weighs by): None = Q_task where no Teacher shapes, Q_shaped otherwise
+    # (the paper); "task" or "shaped" to choose, e.g. a Teacher-guided game whose actor ignores the inherited
+    # offline Q_shaped (DESIGN.md "Holding a working policy in the game").
+    actor_critic: str | None = None
     alpha: float = 1.0  # isfm actor: entropy temperature (> 0, Proposition 1) ...
     alpha_relative: bool = True  # ... in units of the batch's mean spread (std) of Q among a state's candidates
     actor_candidates: int = 4  # isfm actor: Brain samples per state weighed against the buffer's subgoal
@@ -202,6 +206,9 @@ class GameConfig:
             raise ValueError(f"--online_rows=frames builds rows from the executed steps alone: it needs the sparse "
                              f"reward and a Teacher that does not read the expert's lookahead (got --env.reward="
                              f"{self.env.reward}, --teacher={self.teacher}); use --online_rows=decisions")
+        if self.actor_critic not in (None, "task", "shaped"):
+            raise ValueError(f"--actor_critic must be 'task', 'shaped' or unset (Q_task without a Teacher, Q_shaped "
+                             f"with one); got {self.actor_critic!r}")
         if self.critic_gradient_parts not in (None, *CRITIC_GRADIENT_PARTS):
             raise ValueError(f"--critic_gradient_parts must be one of {sorted(CRITIC_GRADIENT_PARTS)} (or unset: the "
                              f"checkpoint's own); got {self.critic_gradient_parts!r}")

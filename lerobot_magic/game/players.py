@@ -58,10 +58,11 @@ class Players:
         self.policy, self.preprocessor, self.cfg = policy, preprocessor, cfg
         self.device = next(policy.parameters()).device
         # No Teacher shapes (A1, A9, A10, coupling "none"): Q_shaped = Q_task by definition, so the actor climbs Q_task
-        # rather than an offline Q_shaped that still holds beta_0 R_T from the checkpoint's warm-up.
+        # rather than an offline Q_shaped that still holds beta_0 R_T from the checkpoint's warm-up (or --actor_critic).
         unshaped = cfg.teacher == "none" or policy.config.coupling == "none"
         self.objective = LearnerObjective(actor=cfg.actor, distill_weight=cfg.distill_weight, q_warmup=cfg.warmup_steps,
-                                          actor_q=cfg.actor_q, actor_critic="task" if unshaped else "shaped",
+                                          actor_q=cfg.actor_q,
+                                          actor_critic=cfg.actor_critic or ("task" if unshaped else "shaped"),
                                           teacher_direction_weight=cfg.teacher_direction_weight,
                                           actor_candidates=cfg.actor_candidates, alpha=cfg.alpha,
                                           alpha_relative=cfg.alpha_relative, fit_muscle=cfg.finetune_muscle,
