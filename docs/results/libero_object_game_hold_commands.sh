@@ -56,3 +56,9 @@ for T in 1 2; do (
 ) & done; wait
 $B --distill_weight=300 --tasks='[1,2]' --seeds='[0]' --variants='[clean]' --bad_teachers='[adversarial]' \
    --on_policy_episodes=10 --presets='[A1,A0]' --gather_only=true --output_dir=docs/results --name=libero_object_game_hold_tasks12
+# 8. (2026-12-20) the task-1 A0 drop: the same game with the actor climbing Q_task instead of the inherited Q_shaped
+.venv/bin/magic-finetune --policy.path=outputs/libero_magic/train_task1_clean_s0/checkpoints/last/pretrained_model \
+  --env.task=libero_object/1 --dataset_root=outputs/libero_magic/task1_clean --dataset_repo_id=local/task1_clean \
+  --num_demos=30 --preset=A0 --seed=0 --env_steps=2500 --eval_freq=2500 --eval_episodes=20 --eval_seed=3000000 \
+  --save_freq=2500 --distill_weight=300 --rerun=off --progress=false --actor_critic=task \
+  --output_dir=outputs/diag/task1_A0_actor_task_s0   # its summary.json: docs/results/libero_object_task1_A0_actor_task.json
