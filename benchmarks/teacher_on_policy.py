@@ -64,7 +64,7 @@ def score_decision(policy, decision, tau_expert: torch.Tensor, direction_times: 
     row) against the expert's segment `tau_expert` (1, H, 10) from the same state."""
     from lerobot_magic.envs.maniskill import OBS_TCP_POSE
     from lerobot_magic.learner.objective import coupling_beta_at
-    from lerobot_magic.segments import actions_to_segment, subgoal_of, tangent_covector
+    from lerobot_magic.segments import TANGENT_PARTS, actions_to_segment, subgoal_of, tangent_covector
 
     c = policy.config
     tcp = decision.batch[OBS_TCP_POSE]
@@ -91,12 +91,13 @@ def score_decision(policy, decision, tau_expert: torch.Tensor, direction_times: 
         at_times[f"teacher_cos_t{t_dir:g}"] = float(cosine(tangent_covector(g, v_t), v_oracle)[0])
     beta = coupling_beta_at(policy, s, g, v_teacher_raw, r_learner, step=c.warmup_steps)  # after the warm-up
     g_expert = subgoal_of(tau_expert)
+    part_cos = lambda part: float(cosine(grad_q[:, TANGENT_PARTS[part]], v_oracle[:, TANGENT_PARTS[part]])[0])  # noqa: E731
+    grip = TANGENT_PARTS["gripper"].start
     return {"ranks_expert_higher": bool(r_expert[0] > r_learner[0]),
             "r_teacher_learner": float(r_learner[0]), "r_teacher_expert": float(r_expert[0]),
             "teacher_cos": float(cosine(v_teacher, v_oracle)[0]), "critic_cos": float(cosine(grad_q, v_oracle)[0]),
-            "critic_cos_position": float(cosine(grad_q[:, :3], v_oracle[:, :3])[0]),
-            "critic_cos_rotation": float(cosine(grad_q[:, 3:6], v_oracle[:, 3:6])[0]),
-            "critic_gripper_agrees": bool(grad_q[0, 6] * v_oracle[0, 6] > 0),
+            "critic_cos_position": part_cos("translation"), "critic_cos_rotation": part_cos("rotation"),
+            "critic_gripper_agrees": bool(float(grad_q[0, grip] * v_oracle[0, grip]) > 0),
             "teacher_critic_cos": float(cosine(v_teacher, grad_q)[0]), "beta": float(beta[0]),
             "subgoal_error_m": float((g[0, :3] - g_expert[0, :3]).norm()) * c.position_scale, **at_times}
 
