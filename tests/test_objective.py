@@ -421,6 +421,15 @@ def test_presets_build_new_configs_and_keep_the_architecture(tiny):
         build_configs(GameConfig(preset="A8"), config)
 
 
+def test_a_flag_the_user_gives_wins_over_the_presets_value(tiny):
+    policy, _ = tiny
+    game, _, description = build_configs(GameConfig(preset="A0_dir", teacher_direction_weight=4.0), policy.config)
+    assert game.teacher_direction_weight == 4.0 and "given: teacher_direction_weight=4.0" in description
+    assert build_configs(GameConfig(preset="A0_dir"), policy.config)[0].teacher_direction_weight == 1.0
+    game, _, _ = build_configs(GameConfig(preset="A0", actor="bc"), policy.config)  # the preset's other values stay
+    assert (game.actor, game.teacher, game.queries) == ("bc", "learned", "none")
+
+
 def test_best_of_n_acting_picks_the_highest_q_shaped(tiny):
     policy, _ = tiny
     policy = copy.deepcopy(policy)

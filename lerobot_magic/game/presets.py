@@ -78,7 +78,13 @@ def build_configs(game, policy_config):
         unknown = sorted(set(values) - {f.name for f in fields(config)})
         if unknown:
             raise ValueError(f"preset {game.preset!r} sets {unknown}, which are not {what} fields")
-    game = replace(game, **game_values)
+    # As with LeRobot's --policy.type, a preset sets defaults and a flag the user gives wins: a game field that
+    # no longer holds its default was given (one given equal to its default cannot be told from absent).
+    defaults = type(game)()
+    given = {k: getattr(game, k) for k in game_values if getattr(game, k) != getattr(defaults, k)}
+    if given:
+        description += " (given: " + ", ".join(f"{k}={v}" for k, v in given.items()) + ")"
+    game = replace(game, **{k: v for k, v in game_values.items() if k not in given})
     if game.critic_gradient_parts not in (None, policy_config.critic_gradient_parts):
         # A margin is a spread of random cosines in the chart it was set for: the new parts take their own.
         policy_values = {**policy_values, "critic_gradient_parts": game.critic_gradient_parts, "coupling_margin": None}
