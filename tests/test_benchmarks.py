@@ -300,3 +300,32 @@ def test_critic_probe_puts_the_subgoal_in_each_objects_frame():
         critic = critic_probe.ProbeCritic(8, anchors.shape[1], 16, frames=frames)
         moved = critic(s, anchors + 1.0, g) - critic(s, anchors, g)
         assert bool(moved.abs().max() > 1e-6) == frames
+
+
+def test_transplant_takes_only_the_named_modules_and_refuses_unknown_ones(tmp_path, monkeypatch):
+    """A checkpoint given back one module of another (`--parts`): those tensors are the donor's, every other one
+    and the config stay the receiver's; a prefix that names nothing is an error naming the prefixes there are."""
+    import torch
+    import transplant_teacher
+    from safetensors.torch import load_file, save_file
+
+    def checkpoint(name: str, value: float) -> Path:
+        folder = tmp_path / name
+        folder.mkdir()
+        save_file({k: torch.full((2,), value) for k in ("teacher.ebm.w", "brain.one_step.w", "muscle.velocity.w")},
+                  folder / "model.safetensors")
+        (folder / "config.json").write_text(json.dumps({"who": name}))
+        return folder
+
+    receiver, donor = checkpoint("game", 1.0), checkpoint("start", 2.0)
+    argv = ["transplant_teacher.py", f"--learner={receiver}", f"--teacher={donor}"]
+    monkeypatch.setattr(sys, "argv", argv + [f"--output={tmp_path / 'hybrid'}", "--parts=[brain.one_step]"])
+    transplant_teacher.main()
+    weights = load_file(tmp_path / "hybrid" / "model.safetensors")
+    assert {k: float(v[0]) for k, v in weights.items()} == {"teacher.ebm.w": 1.0, "brain.one_step.w": 2.0,
+                                                             "muscle.velocity.w": 1.0}
+    assert json.loads((tmp_path / "hybrid" / "config.json").read_text()) == {"who": "game"}
+    monkeypatch.setattr(sys, "argv", argv + [f"--output={tmp_path / 'none'}", "--parts=[brian]"])
+    with pytest.raises(SystemExit, match="name no tensor.*brain.one_step"):
+        transplant_teacher.main()
+    assert not (tmp_path / "none").exists()

@@ -7,6 +7,7 @@
 #   bash docs/results/pickcube_n10_critic_parts_commands.sh tune            (tuning seeds 1 000 000..., seed 0)
 #   bash docs/results/pickcube_n10_critic_parts_commands.sh report & bash ... report   (lanes share one queue)
 #   bash docs/results/pickcube_n10_critic_parts_commands.sh beta; bash ... on_policy; bash ... gather
+#   (third session) bash ... tune_w4; bash ... report_w4; then beta and gather again
 export OMP_NUM_THREADS=1
 step=$1 lane=$2
 B=outputs/badteacher
@@ -38,11 +39,19 @@ elif [ "$step" = report ]; then  # one queue: each lane claims the next unclaime
   BETA1() { claim A0_dir_beta1_adv_tg_s$1 && report A0_dir_beta1_adv_tg_s$1 A0_dir_beta1 $B/ckpt_adv_s$1 $1 --teacher_lr=0; }
   for s in 0 1 2; do A1 $s; DIR $s t200; DIR $s adv; done
   for s in 0 1 2; do BETA1 $s; done
+elif [ "$step" = tune_w4 ]; then  # (third session) the Teacher's direction at weight 4 under the tg coupling
+  tune A0_dir_t200_tg_w4 --policy.path=$B/ckpt_t200_s0 --preset=A0_dir --teacher_lr=0 $TG --teacher_direction_weight=4
+  tune A0_dir_adv_tg_w4 --policy.path=$B/ckpt_adv_s0 --preset=A0_dir --teacher_lr=0 $TG --teacher_direction_weight=4
+elif [ "$step" = report_w4 ]; then
+  for s in 0 1 2; do for t in t200 adv; do
+    report A0_dir_${t}_tg_w4_s$s A0_dir $B/ckpt_${t}_s$s $s --teacher_lr=0 --teacher_direction_weight=4
+  done; done
 elif [ "$step" = beta ]; then  # beta's mean over the logged updates after the 200 warm-up ones, per seed (DESIGN.md)
   .venv/bin/python - <<'PY'
 import json
 for teacher in ("t200", "adv"):
-    for label, pattern in (("all parts", "outputs/badteacher/games/A0_dir_%s_s%d"), ("tg", "outputs/parts/games/A0_dir_%s_tg_s%d")):
+    for label, pattern in (("all parts", "outputs/badteacher/games/A0_dir_%s_s%d"), ("tg", "outputs/parts/games/A0_dir_%s_tg_s%d"),
+                           ("tg, weight 4", "outputs/parts/games/A0_dir_%s_tg_w4_s%d")):
         per_seed = []
         for seed in range(3):
             rows = [json.loads(line) for line in open(pattern % (teacher, seed) + "/metrics.jsonl")]
@@ -56,9 +65,10 @@ elif [ "$step" = on_policy ]; then  # the tuned A1 game's critic per part of the
 else
   P=outputs/parts/games Q=$B/games
   .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_critic_parts --h1_against=A1 \
-    --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10, decision rows; tg = --critic_gradient_parts=translation_gripper (the coupling's cosine and the actor's -Q step in translation and gripper only; margin 1/sqrt(4)), against the same games reading the whole chart (pickcube_n10_bad_teacher_commands.sh); frozen transplanted Teachers (200 clean demos, or 50 adversarial); commands in docs/results/pickcube_n10_critic_parts_commands.sh" \
+    --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10, decision rows; tg = --critic_gradient_parts=translation_gripper (the coupling's cosine and the actor's -Q step in translation and gripper only; margin 1/sqrt(4)); w4 = --teacher_direction_weight=4, against the same games reading the whole chart (pickcube_n10_bad_teacher_commands.sh); frozen transplanted Teachers (200 clean demos, or 50 adversarial); commands in docs/results/pickcube_n10_critic_parts_commands.sh" \
     --runs="{\"A1, tg\": \"$P/A1_tg_s{seed}\", \"A1\": \"$Q/A1_s{seed}\",
       \"A0_dir, 200-demo T, tg\": \"$P/A0_dir_t200_tg_s{seed}\", \"A0_dir, 200-demo T\": \"$Q/A0_dir_t200_s{seed}\",
       \"A0_dir, adversarial T, tg\": \"$P/A0_dir_adv_tg_s{seed}\", \"A0_dir, adversarial T\": \"$Q/A0_dir_adv_s{seed}\",
+      \"A0_dir w4, 200-demo T, tg\": \"$P/A0_dir_t200_tg_w4_s{seed}\", \"A0_dir w4, adversarial T, tg\": \"$P/A0_dir_adv_tg_w4_s{seed}\",
       \"A0_dir_beta1, adversarial T, tg\": \"$P/A0_dir_beta1_adv_tg_s{seed}\", \"A0_dir_beta1, adversarial T\": \"$Q/A0_dir_beta1_adv_s{seed}\"}"
 fi
