@@ -62,3 +62,16 @@ $B --distill_weight=300 --tasks='[1,2]' --seeds='[0]' --variants='[clean]' --bad
   --num_demos=30 --preset=A0 --seed=0 --env_steps=2500 --eval_freq=2500 --eval_episodes=20 --eval_seed=3000000 \
   --save_freq=2500 --distill_weight=300 --rerun=off --progress=false --actor_critic=task \
   --output_dir=outputs/diag/task1_A0_actor_task_s0   # its summary.json: docs/results/libero_object_task1_A0_actor_task.json
+# 9. (2026-12-20, third session) which module lost task 1 in the A0 game (seed 0: 100 -> 60 %): the game's final
+#    checkpoint given back one module of its offline start (benchmarks/transplant_teacher.py --parts), each evaluated
+#    on the same 20 report placements without playing (--env_steps=1: no update happens before learning_starts)
+A0=outputs/libero_magic/game_task1_clean_A0_distill300_s0/checkpoints/last/pretrained_model
+OFF=outputs/libero_magic/train_task1_clean_s0/checkpoints/last/pretrained_model
+for part in brain.one_step muscle eye; do (
+  [ -d outputs/diag/task1_A0_with_offline_$part ] || .venv/bin/python benchmarks/transplant_teacher.py \
+    --learner=$A0 --teacher=$OFF "--parts=[$part]" --output=outputs/diag/task1_A0_with_offline_$part
+  .venv/bin/magic-finetune --policy.path=outputs/diag/task1_A0_with_offline_$part --env.task=libero_object/1 \
+    --dataset_root=outputs/libero_magic/task1_clean --dataset_repo_id=local/task1_clean --num_demos=30 --preset=A0 \
+    --seed=0 --env_steps=1 --eval_episodes=20 --eval_seed=3000000 --distill_weight=300 --rerun=off --progress=false \
+    --output_dir=outputs/diag/task1_A0_with_offline_${part}_eval
+) & done; wait
