@@ -45,7 +45,8 @@ $H3 --seeds='[0,1,2]' --variants='[clean]' --bad_teachers='[adversarial]' --on_p
 $B --distill_weight=300 --tasks='[0]' --seeds='[0,1,2]' --variants='[clean]' --bad_teachers='[adversarial]' \
    --on_policy_episodes=10 --presets='[A1,A0,A0_beta1]' --gather_only=true --output_dir=docs/results --name=libero_object_game_hold
 # 7. (2026-12-20) tasks 1 and 2, training seed 0, the protocol of step 5: datasets and offline runs, the games, beta_t;
-#    one lane per task side by side (seeds 1 and 2 were not run for the CPU: the same calls with --seeds=[1] / [2])
+#    one lane per task side by side (seeds 1 and 2: the same calls with --seeds=[1] / [2], run in the third session
+#    of 2026-12-20 as one lane per seed, task 1 then task 2)
 for T in 1 2; do (
   s=0
   $H --tasks="[$T]" --variants='[clean]' --seeds="[$s]" --presets='[]' --name=_t${T}s${s}
@@ -75,3 +76,6 @@ for part in brain.one_step muscle eye; do (
     --seed=0 --env_steps=1 --eval_episodes=20 --eval_seed=3000000 --distill_weight=300 --rerun=off --progress=false \
     --output_dir=outputs/diag/task1_A0_with_offline_${part}_eval
 ) & done; wait
+# 10. (2026-12-20, third session) the three tasks at seeds 0-2 (step 7 at seeds 1 and 2 done): one report
+$B --distill_weight=300 --tasks='[0,1,2]' --seeds='[0,1,2]' --variants='[clean]' --bad_teachers='[adversarial]' \
+   --on_policy_episodes=10 --presets='[A1,A0]' --gather_only=true --output_dir=docs/results --name=libero_object_game_hold_3tasks
