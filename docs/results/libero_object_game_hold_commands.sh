@@ -79,3 +79,14 @@ for part in brain.one_step muscle eye; do (
 # 10. (2026-12-20, third session) the three tasks at seeds 0-2 (step 7 at seeds 1 and 2 done): one report
 $B --distill_weight=300 --tasks='[0,1,2]' --seeds='[0,1,2]' --variants='[clean]' --bad_teachers='[adversarial]' \
    --on_policy_episodes=10 --presets='[A1,A0]' --gather_only=true --output_dir=docs/results --name=libero_object_game_hold_3tasks
+# 11. (2026-12-20, third session) one channel left from the Teacher to the acting modules when A0's actor climbs
+#     Q_task: the joint gradient clip (grad_clip_norm 10 over every Learner parameter), whose norm Q_shaped's TD loss
+#     on R_T dominates in A0 (11-16 during the warm-up against A1's 0.5-0.9). A0 with the clip off, the two seeds that
+#     dropped; env_seed as the harness sets it
+for s in 0 2; do
+  .venv/bin/magic-finetune --policy.path=outputs/libero_magic/train_task1_clean_s$s/checkpoints/last/pretrained_model \
+    --env.task=libero_object/1 --dataset_root=outputs/libero_magic/task1_clean --dataset_repo_id=local/task1_clean \
+    --num_demos=30 --preset=A0 --seed=$s --env_seed=$((100000 + 10000 * s)) --env_steps=2500 --eval_freq=2500 \
+    --eval_episodes=20 --eval_seed=3000000 --save_freq=2500 --log_freq=25 --distill_weight=300 --rerun=off \
+    --progress=false --grad_clip_norm=1000000000.0 --output_dir=outputs/diag/task1_A0_noclip_s$s > outputs/logs/task1_A0_noclip_s$s.log 2>&1 &
+done; wait
