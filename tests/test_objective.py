@@ -426,6 +426,8 @@ def test_a_flag_the_user_gives_wins_over_the_presets_value(tiny):
     game, _, description = build_configs(GameConfig(preset="A0_dir", teacher_direction_weight=4.0), policy.config)
     assert game.teacher_direction_weight == 4.0 and "given: teacher_direction_weight=4.0" in description
     assert build_configs(GameConfig(preset="A0_dir"), policy.config)[0].teacher_direction_weight == 1.0
+    resumed = build_configs(GameConfig(preset="A1", teacher="none"), policy.config)[2]  # a saved config: the preset's own
+    assert "given" not in resumed
     game, _, _ = build_configs(GameConfig(preset="A0", actor="bc"), policy.config)  # the preset's other values stay
     assert (game.actor, game.teacher, game.queries) == ("bc", "learned", "none")
 

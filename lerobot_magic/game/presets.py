@@ -81,7 +81,7 @@ def build_configs(game, policy_config):
     # As with LeRobot's --policy.type, a preset sets defaults and a flag the user gives wins: a game field that
     # no longer holds its default was given (one given equal to its default cannot be told from absent).
     defaults = type(game)()
-    given = {k: getattr(game, k) for k in game_values if getattr(game, k) != getattr(defaults, k)}
+    given = {k: getattr(game, k) for k, v in game_values.items() if getattr(game, k) not in (getattr(defaults, k), v)}
     if given:
         description += " (given: " + ", ".join(f"{k}={v}" for k, v in given.items()) + ")"
     game = replace(game, **{k: v for k, v in game_values.items() if k not in given})
