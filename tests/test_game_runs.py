@@ -135,6 +135,17 @@ def test_frame_rows_and_extra_task_critic_updates_play(tmp_path):
     assert summary["task_critic_updates"] == 3 * summary["learner_updates"] // game.cfg.updates_per_segment > 0
 
 
+def test_per_module_clip_plays_and_logs_each_modules_norm(tmp_path):
+    """`--grad_clip=per_module`: the game runs, and each logged update names the five modules' norms, whose
+    root sum of squares is the Learner's total norm."""
+    Game(tiny_game(tmp_path, preset="A0", grad_clip="per_module")).run()
+    rows = [r for r in metric_rows(tmp_path) if "learner/grad_norm" in r]
+    assert rows
+    for r in rows:
+        parts = [r[f"learner/grad_norm/{m}"] for m in ("eye", "brain", "muscle", "q_task", "q_shaped")]
+        assert r["learner/grad_norm"] == pytest.approx(float(np.linalg.norm(parts)), rel=1e-3)
+
+
 def test_beta_reaches_rerun_on_the_env_step_timeline(tmp_path):
     summary = Game(tiny_game(tmp_path, preset="A0", rerun="save", warmup_steps=2)).run()
     rrd = Path(summary["rerun"])

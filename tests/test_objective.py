@@ -12,7 +12,7 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 from conftest import TINY_POLICY
 from lerobot_magic.data.in_memory import InMemoryBatches
 from lerobot_magic.game.config import GameConfig
-from lerobot_magic.game.players import Players
+from lerobot_magic.game.players import Players, clip_gradients, clip_groups
 from lerobot_magic.game.presets import build_configs
 from lerobot_magic.game.replay import demo_transitions
 from lerobot_magic.learner.objective import (LearnerObjective, SegmentBatch, actor_loss, bootstrap_discount,
@@ -400,6 +400,35 @@ def test_offline_and_online_log_the_same_names(tiny, state_dataset_root):
     sample = {k: v[:8] for k, v in rows.items()}
     online = players.learner_update(sample) | players.teacher_update(sample)
     assert set(offline) == set(online) - {"learner/grad_norm", "learner/lr", "teacher/lr"}
+
+
+def test_per_module_clip_keeps_a_critics_large_gradient_off_the_acting_modules(tiny):
+    policy, _ = tiny
+    groups = clip_groups(policy, "per_module")
+    assert set(groups) == {"eye", "brain", "muscle", "q_task", "q_shaped"}
+    ids = [id(p) for params in groups.values() for p in params]
+    assert len(set(ids)) == len(ids) and set(ids) == {id(p) for p in policy.learner_parameters()}
+
+    def brain_norm_after_clip(grad_clip: str) -> tuple[float, dict]:
+        for p in policy.learner_parameters():
+            p.grad = torch.zeros_like(p)
+        for module, norm in ((policy.brain, 0.5), (policy.critic.q_shaped, 100.0)):  # a TD error on R_T dominates
+            params = list(module.parameters())
+            for p in params:
+                p.grad = torch.full_like(p, norm / sum(q.numel() for q in params) ** 0.5)
+        norms = clip_gradients(clip_groups(policy, grad_clip), max_norm=10.0)
+        after = float(torch.stack([p.grad.norm() for p in policy.brain.parameters()]).norm())
+        for p in policy.parameters():
+            p.grad = None
+        return after, norms
+
+    joint, joint_norms = brain_norm_after_clip("joint")
+    per_module, per_module_norms = brain_norm_after_clip("per_module")
+    assert joint == pytest.approx(0.5 * 10.0 / (0.5**2 + 100.0**2) ** 0.5, rel=1e-4)  # scaled 20x down by Q_shaped
+    assert per_module == pytest.approx(0.5, rel=1e-4)  # its own norm is under the bound: untouched
+    assert joint_norms["learner/grad_norm"] == pytest.approx(per_module_norms["learner/grad_norm"], rel=1e-5)
+    assert "learner/grad_norm/brain" not in joint_norms
+    assert per_module_norms["learner/grad_norm/q_shaped"] == pytest.approx(100.0, rel=1e-4)
 
 
 # ---------------------------------------------------------------------------- presets build configs

@@ -18,6 +18,7 @@ from lerobot_magic.teacher.signal import TEACHER_SIGNALS as TEACHERS  # learned,
 QUERIES = ("none", "random", "thrifty", "dagger")  # when the scripted expert is asked (see interventions.py)
 SUCCESS_JOINS = ("off", "frames", "decisions")  # how the game's own successful episodes join D_E
 ONLINE_ROWS = ("decisions", "frames")  # which steps of the game's own episodes start online-buffer rows
+GRAD_CLIPS = ("joint", "per_module")  # what grad_clip_norm bounds: one norm over the Learner, or one per module
 RERUN_MODES = ("spawn", "save", "off")
 SIM_ARM = "so100_sim"  # --env.robot: ManiSkill's SO-100 behind the SO-101 follower's interface (robots/so101/sim.py)
 
@@ -123,6 +124,10 @@ class GameConfig:
     online_rows: str = "decisions"
     warmup_steps: int = 200  # N_warm: Learner updates with beta = beta_0 (and no -Q actor term) before the critic is used
     grad_clip_norm: float = 10.0
+    # What grad_clip_norm bounds: "joint" (one norm over every Learner parameter, critics included) or "per_module"
+    # (Eye, Brain, Muscle, Q_task and Q_shaped each on its own, as SAC / TD3 / FQL clip their separate actor and critic
+    # optimisers): jointly, a large Q_shaped TD error on R_T scales down the acting modules' steps (DESIGN.md).
+    grad_clip: str = "joint"
     replay_capacity: int = 100_000  # online segments kept
 
     # --- Teacher (the fast player) ---
@@ -193,7 +198,8 @@ class GameConfig:
         for name, value, allowed in (("teacher", self.teacher, TEACHERS), ("actor", self.actor, ACTORS),
                                      ("queries", self.queries, QUERIES), ("rerun", self.rerun, RERUN_MODES),
                                      ("successes_join_demos", self.successes_join_demos, SUCCESS_JOINS),
-                                     ("online_rows", self.online_rows, ONLINE_ROWS)):
+                                     ("online_rows", self.online_rows, ONLINE_ROWS),
+                                     ("grad_clip", self.grad_clip, GRAD_CLIPS)):
             if value not in allowed:
                 raise ValueError(f"--{name} must be one of {allowed}; got {value!r}")
         if self.env.reward not in REWARD_MODES:

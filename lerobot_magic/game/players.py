@@ -42,6 +42,30 @@ def check_finite(name: str, value, where: str = "") -> None:
         raise NonFiniteError(f"non-finite {name} ({bad} NaN/inf of {t.numel()} values){where}; stopping the run")
 
 
+def clip_groups(policy, grad_clip: str) -> dict[str, list[torch.nn.Parameter]]:
+    """The Learner's parameters as grad_clip_norm bounds them: one group ("joint"), or one per module ("per_module":
+    eye, brain, muscle, q_task, q_shaped; the critics see s through a stop-gradient, so their groups are their own)."""
+    params = policy.learner_parameters()
+    if grad_clip == "joint":
+        return {"learner": params}
+    modules = {"eye": policy.eye, "brain": policy.brain, "muscle": policy.muscle,
+               "q_task": policy.critic.q_task, "q_shaped": policy.critic.q_shaped}
+    owner = {id(p): name for name, module in modules.items() for p in module.parameters()}
+    groups: dict[str, list[torch.nn.Parameter]] = {name: [] for name in (*modules, "other")}
+    for p in params:
+        groups[owner.get(id(p), "other")].append(p)
+    return {name: ps for name, ps in groups.items() if ps}
+
+
+def clip_gradients(groups: dict[str, list[torch.nn.Parameter]], max_norm: float) -> dict[str, float]:
+    """Clip each group's gradient norm to max_norm on its own. Returns the norms before clipping:
+    learner/grad_norm over every parameter whatever the grouping, and learner/grad_norm/<group> when there are several."""
+    norms = {name: torch.nn.utils.clip_grad_norm_(params, max_norm) for name, params in groups.items()}
+    total = torch.stack(list(norms.values())).norm()
+    per_group = {f"learner/grad_norm/{name}": float(n) for name, n in norms.items()} if len(norms) > 1 else {}
+    return {"learner/grad_norm": float(total), **per_group}
+
+
 @dataclass
 class Decision:
     """The Learner's choice at a state, for N sub-envs."""
@@ -69,6 +93,7 @@ class Players:
                                           critic_weight=policy.config.critic_weight)
         self.signal = teacher_signal(cfg.teacher, policy)
         self.learner_params = policy.learner_parameters()
+        self.clip_groups = clip_groups(policy, cfg.grad_clip)
         self.learner_opt = torch.optim.AdamW(self.learner_params, lr=cfg.learner_lr)
         self.teacher_opt = torch.optim.AdamW(policy.teacher.parameters(), lr=cfg.teacher_lr)
         # The extra Q_task updates have their own Adam: the joint optimiser's moments stay those of its loss.
@@ -162,12 +187,12 @@ class Players:
         check_finite("Learner loss", loss.detach(), f" at Learner update {self.updates}")
         self.learner_opt.zero_grad(set_to_none=True)
         loss.backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_(self.learner_params, self.cfg.grad_clip_norm)
+        norms = clip_gradients(self.clip_groups, self.cfg.grad_clip_norm)
         self.learner_opt.step()
         self.policy.critic.update_targets(self.policy.config.target_tau)
         self.learner_sched.step()
         self.updates += 1
-        return {**info, "learner/grad_norm": float(grad_norm), "learner/lr": self.learner_opt.param_groups[0]["lr"]}
+        return {**info, **norms, "learner/lr": self.learner_opt.param_groups[0]["lr"]}
 
     def task_critic_update(self, rows: dict[str, Tensor]) -> dict[str, float]:
         """One extra TD step of Q_task alone (its target network follows), between joint Learner updates."""

@@ -1,0 +1,81 @@
+#!/bin/bash
+# issue 10, 2026-12-20 (fourth session): the Learner's gradient clipped per module (--grad_clip=per_module: Eye, Brain,
+# Muscle, Q_task and Q_shaped each bounded by grad_clip_norm on its own) against the joint clip, on PickCube-v1 from 10
+# demos, in the best Teacher-guided configuration so far (A0_dir, translation+gripper coupling, the Teacher's direction
+# at weight 4: pickcube_n10_critic_parts_commands.sh report_w4) and A1. The checkpoints are rebuilt from scratch with
+# the calls of pickcube_n10_bad_teacher_commands.sh (prep, and the 200-demo Teachers of its step good); one game with
+# the joint clip checks that they reproduce the committed baseline. Two lanes share one queue, from the repository root:
+#   bash docs/results/pickcube_n10_clip_commands.sh run & bash docs/results/pickcube_n10_clip_commands.sh run &
+#   bash docs/results/pickcube_n10_clip_commands.sh gather
+export OMP_NUM_THREADS=1
+O=outputs/badteacher D=outputs/datasets C=outputs/clip/claims
+mkdir -p $O $D $C outputs/logs
+L() { echo $O/learner_s$1/checkpoints/last/pretrained_model; }
+waitfor() { while [ ! -e "$1" ]; do sleep 15; done; }
+collect() {  # name num_demos extra...
+  [ -d $D/$1/meta ] || .venv/bin/magic-collect --task=PickCube-v1 --num_demos=$2 --workers=1 --seed=0 --output=$D/$1 \
+    --repo_id=local/$1 --progress=false "${@:3}" > outputs/logs/collect_$1.log 2>&1
+}
+train() {  # out dataset num_demos seed (as pickcube_n10_bad_teacher_commands.sh)
+  [ -f $1/summary.json ] && return
+  rm -rf $1
+  .venv/bin/magic-train --dataset_root=$2 --num_demos=$3 --output_dir=$1 --steps=3000 --num_threads=1 --seed=$4 \
+    --task=PickCube-v1 --eval_episodes=0 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
+    > outputs/logs/train_$(basename $1).log 2>&1
+}
+transplant() {  # seed teacher_dir name
+  [ -d $O/ckpt_$3_s$1 ] || .venv/bin/python benchmarks/transplant_teacher.py --learner=$(L $1) \
+    --teacher=$2/checkpoints/last/pretrained_model --output=$O/ckpt_$3_s$1 > outputs/logs/transplant_$3_s$1.log 2>&1
+}
+game() {  # name preset ckpt seed extra...: report seeds, as pickcube_n10_critic_parts_commands.sh report_w4
+  local out=outputs/clip/games/$1
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  .venv/bin/magic-finetune --policy.path=$3 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+    --num_demos=10 --eval_episodes=30 --rerun=off --progress=false --env_steps=5000 --eval_freq=2500 \
+    --eval_seed=3000000 --preset=$2 --seed=$4 --critic_gradient_parts=translation_gripper "${@:5}" \
+    --output_dir=$out > outputs/logs/clip_$1.log 2>&1
+}
+W4="--teacher_lr=0 --teacher_direction_weight=4"
+job() {  # the job's commands, by name
+  case $1 in
+    c10) collect pickcube_10 10 ;;
+    cadv) collect pickcube_adv50 50 --variant=adversarial --hold_steps=0 ;;
+    c200) collect pickcube_200 200 ;;
+    learner_s*) train $O/$1 $D/pickcube_10 10 ${1#learner_s} ;;
+    teacher_adv_s*) train $O/$1 $D/pickcube_adv50 50 ${1#teacher_adv_s} ;;
+    teacher200_s*) train $O/$1 $D/pickcube_200 200 ${1#teacher200_s} ;;
+    ckpts_s*) s=${1#ckpts_s}; transplant $s $O/teacher_adv_s$s adv; transplant $s $O/teacher200_s$s t200 ;;
+    A1_pm_s*) s=${1#A1_pm_s}; game $1 A1 $(L $s) $s --grad_clip=per_module ;;
+    A0_dir_t200_w4_pm_s*) s=${1#A0_dir_t200_w4_pm_s}; game $1 A0_dir $O/ckpt_t200_s$s $s $W4 --grad_clip=per_module ;;
+    A0_dir_adv_w4_pm_s*) s=${1#A0_dir_adv_w4_pm_s}; game $1 A0_dir $O/ckpt_adv_s$s $s $W4 --grad_clip=per_module ;;
+    A0_dir_t200_w4_joint_s*) s=${1#A0_dir_t200_w4_joint_s}; game $1 A0_dir $O/ckpt_t200_s$s $s $W4 ;;
+  esac
+}
+deps() {  # the jobs a job needs finished
+  case $1 in
+    learner_s*) echo c10 ;; teacher_adv_s*) echo cadv ;; teacher200_s*) echo c200 ;;
+    ckpts_s*) s=${1#ckpts_s}; echo learner_s$s teacher_adv_s$s teacher200_s$s ;;
+    A1_pm_s*) echo learner_s${1##*_s} ;;
+    A0_*) echo ckpts_s${1##*_s} ;;
+  esac
+}
+if [ "$1" = run ]; then  # each lane claims the next unclaimed job (mkdir is atomic); deps come earlier in the list
+  JOBS="c10 cadv c200"
+  for s in 0 1 2; do
+    JOBS="$JOBS learner_s$s teacher_adv_s$s teacher200_s$s ckpts_s$s A0_dir_t200_w4_pm_s$s A0_dir_adv_w4_pm_s$s A1_pm_s$s"
+    [ $s = 0 ] && JOBS="$JOBS A0_dir_t200_w4_joint_s0"
+  done
+  for j in $JOBS; do
+    mkdir $C/$j 2>/dev/null || continue  # a stopped lane leaves its claim: remove that folder to run the job again
+    for d in $(deps $j); do waitfor $C/$d/done; done
+    echo "$(date +%T) $j"; job $j && touch $C/$j/done
+  done
+else
+  P=outputs/clip/games Q=outputs/parts/games
+  .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_clip --h1_against=A1 \
+    --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10, decision rows, --critic_gradient_parts=translation_gripper; pm = --grad_clip=per_module (Eye, Brain, Muscle, Q_task, Q_shaped each clipped to grad_clip_norm 10 on its own), joint = one norm over every Learner parameter (the default); w4 = --teacher_direction_weight=4; frozen transplanted Teachers (200 clean demos, or 50 adversarial); the joint-clip rows other than the seed-0 rerun are pickcube_n10_critic_parts.json's games; commands in docs/results/pickcube_n10_clip_commands.sh" \
+    --runs="{\"A1, pm\": \"$P/A1_pm_s{seed}\",
+      \"A0_dir w4, 200-demo T, pm\": \"$P/A0_dir_t200_w4_pm_s{seed}\",
+      \"A0_dir w4, adversarial T, pm\": \"$P/A0_dir_adv_w4_pm_s{seed}\"}"
+fi
