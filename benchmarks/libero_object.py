@@ -47,6 +47,9 @@ class LiberoObjectConfig:
     # game's default. DESIGN.md "Holding a working policy": the default 10 lets the actor's -Q term wreck a 20/20
     # LIBERO policy within 1250 env steps; games with another value get their own run folders
     distill_weight: float | None = None
+    # what the games' grad_clip_norm bounds (GameConfig.grad_clip): "joint" or "per_module"; per-module games get their
+    # own run folders ("_pm")
+    grad_clip: str = "joint"
     eval_freq: int = 2500
     eval_episodes: int = 20
     eval_seed: int = 1_000_000  # tuning seeds; report on 3_000_000
@@ -146,7 +149,8 @@ def game(args, task: int, row: str, seed: int, preset: str, data: Path, checkpoi
     from lerobot_magic.game.config import GameConfig, GameEnvConfig, PolicySource
     from lerobot_magic.game.loop import run_game
 
-    tag = "" if args.distill_weight is None else f"_distill{args.distill_weight:g}"
+    tag = ("" if args.distill_weight is None else f"_distill{args.distill_weight:g}") + \
+        ("" if args.grad_clip == "joint" else "_pm")
     out = args.magic_dir / f"game_task{task}_{row}_{preset}{tag}_s{seed}"
     if not (out / "summary.json").exists():
         start(args, out)
@@ -154,6 +158,8 @@ def game(args, task: int, row: str, seed: int, preset: str, data: Path, checkpoi
         overrides = {} if teacher_lr is None else {"teacher_lr": teacher_lr}
         if args.distill_weight is not None:
             overrides["distill_weight"] = args.distill_weight
+        if args.grad_clip != "joint":
+            overrides["grad_clip"] = args.grad_clip
         run_game(GameConfig(policy=PolicySource(path=str(checkpoint)), env=GameEnvConfig(task=f"libero_object/{task}"),
                             dataset_root=data, dataset_repo_id=f"local/{data.name}", num_demos=args.num_demos,
                             output_dir=out, resume=resume, preset=preset, seed=seed, env_seed=100_000 + 10_000 * seed,

@@ -249,6 +249,26 @@ def test_libero_harness_freezes_a_transplanted_bad_teacher_and_shares_the_no_tea
     assert (tmp_path / "results" / "t.png").exists()
 
 
+def test_libero_harness_passes_the_clip_to_its_games_and_keeps_their_folders_apart(tmp_path, monkeypatch):
+    """--grad_clip=per_module reaches each game's GameConfig, in a run folder of its own ("_pm"); joint keeps the old."""
+    import libero_object
+    import lerobot_magic.game.loop as loop
+
+    played = []
+
+    def fake_run_game(cfg):
+        played.append(cfg)
+        cfg.output_dir.mkdir(parents=True)
+        (cfg.output_dir / "summary.json").write_text("{}")
+
+    monkeypatch.setattr(loop, "run_game", fake_run_game)
+    for grad_clip in ("joint", "per_module"):
+        args = libero_object.LiberoObjectConfig(distill_weight=300, grad_clip=grad_clip, magic_dir=tmp_path)
+        libero_object.game(args, 1, "clean", 0, "A0", tmp_path / "task1_clean", tmp_path / "ckpt")
+    assert [(c.output_dir.name, c.grad_clip) for c in played] == [
+        ("game_task1_clean_A0_distill300_s0", "joint"), ("game_task1_clean_A0_distill300_pm_s0", "per_module")]
+
+
 def test_libero_harness_gather_only_reports_what_exists_and_names_what_is_missing(tmp_path):
     """--gather_only starts nothing: a row without its offline run is left out, a preset without its game too,
     and each absent run is named."""

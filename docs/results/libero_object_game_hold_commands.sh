@@ -90,3 +90,9 @@ for s in 0 2; do
     --eval_episodes=20 --eval_seed=3000000 --save_freq=2500 --log_freq=25 --distill_weight=300 --rerun=off \
     --progress=false --grad_clip_norm=1000000000.0 --output_dir=outputs/diag/task1_A0_noclip_s$s > outputs/logs/task1_A0_noclip_s$s.log 2>&1 &
 done; wait
+# 12. (2026-12-20, fourth session; a fresh checkout) the principled form of step 11: the critics clipped apart from the
+#     acting modules (--grad_clip=per_module: Eye, Brain, Muscle, Q_task, Q_shaped each bounded by grad_clip_norm 10 on
+#     its own), task 1, A0 with the clean and with the adversarial Teacher; rebuilds the datasets and offline runs first
+s=0
+$H --distill_weight=300 --grad_clip=per_module --tasks='[1]' --seeds="[$s]" --variants='[clean]' \
+   --bad_teachers='[adversarial]' --presets='[A0]' --name=_t1g${s}pm
