@@ -6,7 +6,10 @@
 # the calls of pickcube_n10_bad_teacher_commands.sh (prep, and the 200-demo Teachers of its step good); one game with
 # the joint clip checks that they reproduce the committed baseline. Two lanes share one queue, from the repository root:
 #   bash docs/results/pickcube_n10_clip_commands.sh run & bash docs/results/pickcube_n10_clip_commands.sh run &
-#   bash docs/results/pickcube_n10_clip_commands.sh gather
+#   bash docs/results/pickcube_n10_clip_commands.sh norms; bash docs/results/pickcube_n10_clip_commands.sh gather
+# Run on 2026-12-20 as far as seed 0 (its four games): the logged norms showed the joint clip almost never binds on
+# PickCube (A0's total norm 1-6, A1's under 1.3, against the bound 10), so the queue was stopped there (its seed-1 and
+# seed-2 claims made by hand) and the cores went to LIBERO task 1, where it binds (libero_object_game_hold step 12).
 export OMP_NUM_THREADS=1
 O=outputs/badteacher D=outputs/datasets C=outputs/clip/claims
 mkdir -p $O $D $C outputs/logs
@@ -71,11 +74,19 @@ if [ "$1" = run ]; then  # each lane claims the next unclaimed job (mkdir is ato
     for d in $(deps $j); do waitfor $C/$d/done; done
     echo "$(date +%T) $j"; job $j && touch $C/$j/done
   done
-else
-  P=outputs/clip/games Q=outputs/parts/games
-  .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_clip --h1_against=A1 \
-    --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10, decision rows, --critic_gradient_parts=translation_gripper; pm = --grad_clip=per_module (Eye, Brain, Muscle, Q_task, Q_shaped each clipped to grad_clip_norm 10 on its own), joint = one norm over every Learner parameter (the default); w4 = --teacher_direction_weight=4; frozen transplanted Teachers (200 clean demos, or 50 adversarial); the joint-clip rows other than the seed-0 rerun are pickcube_n10_critic_parts.json's games; commands in docs/results/pickcube_n10_clip_commands.sh" \
-    --runs="{\"A1, pm\": \"$P/A1_pm_s{seed}\",
-      \"A0_dir w4, 200-demo T, pm\": \"$P/A0_dir_t200_w4_pm_s{seed}\",
-      \"A0_dir w4, adversarial T, pm\": \"$P/A0_dir_adv_w4_pm_s{seed}\"}"
+elif [ "$1" = norms ]; then  # the Learner's gradient norms (before clipping) in the logged updates, per module
+  .venv/bin/python - <<'PY'
+import json, statistics
+for name in ("A0_dir_t200_w4_pm_s0", "A0_dir_adv_w4_pm_s0", "A1_pm_s0"):
+    rows = [r for r in map(json.loads, open(f"outputs/clip/games/{name}/metrics.jsonl")) if "learner/grad_norm" in r]
+    keys = [k for k in rows[0] if k.startswith("learner/grad_norm")]
+    print(name, len(rows), "logged updates; median / max:",
+          {k.split("/")[-1]: (round(statistics.median(r[k] for r in rows), 2), round(max(r[k] for r in rows), 2))
+           for k in keys})
+PY
+else  # (run with seeds [0] only: after seed 0 the queue was stopped, DESIGN.md)
+  P=outputs/clip/games
+  .venv/bin/python benchmarks/gather_games.py --seeds='[0]' --name=pickcube_n10_clip --h1_against=A1 \
+    --note="Seed 0 only (the clip rarely binds on PickCube, see DESIGN.md). Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10, decision rows, --critic_gradient_parts=translation_gripper; pm = --grad_clip=per_module (Eye, Brain, Muscle, Q_task, Q_shaped each clipped to grad_clip_norm 10 on its own), joint = one norm over every Learner parameter (the default; this rerun on checkpoints rebuilt from scratch reproduces pickcube_n10_critic_parts.json's seed-0 game to the digit, 37 / 40 / 43 %); w4 = --teacher_direction_weight=4; frozen transplanted Teachers (200 clean demos, or 50 adversarial); commands in docs/results/pickcube_n10_clip_commands.sh" \
+    --runs="{\"A0_dir w4, 200-demo T, pm\": \"$P/A0_dir_t200_w4_pm_s{seed}\", \"A0_dir w4, 200-demo T, joint (rerun)\": \"$P/A0_dir_t200_w4_joint_s{seed}\", \"A0_dir w4, adversarial T, pm\": \"$P/A0_dir_adv_w4_pm_s{seed}\", \"A1, pm\": \"$P/A1_pm_s{seed}\"}"
 fi
