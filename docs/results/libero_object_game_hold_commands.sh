@@ -93,6 +93,11 @@ done; wait
 # 12. (2026-12-20, fourth session; a fresh checkout) the principled form of step 11: the critics clipped apart from the
 #     acting modules (--grad_clip=per_module: Eye, Brain, Muscle, Q_task, Q_shaped each bounded by grad_clip_norm 10 on
 #     its own), task 1, A0 with the clean and with the adversarial Teacher; rebuilds the datasets and offline runs first
-s=0
-$H --distill_weight=300 --grad_clip=per_module --tasks='[1]' --seeds="[$s]" --variants='[clean]' \
-   --bad_teachers='[adversarial]' --presets='[A0]' --name=_t1g${s}pm
+#     (one lane per seed, side by side; the seed-0 lane collects the adversarial demos before the others need them).
+#     A1 with the same clip follows in the seed-0 lane (the control: does per module change a game without a Teacher?)
+for s in 0 1 2; do
+  $H --distill_weight=300 --grad_clip=per_module --tasks='[1]' --seeds="[$s]" --variants='[clean]' \
+     --bad_teachers='[adversarial]' --presets='[A0]' --name=_t1g${s}pm > outputs/logs/libero_t1g${s}pm.log 2>&1 &
+done; wait
+for s in 0 1 2; do $H --distill_weight=300 --grad_clip=per_module --tasks='[1]' --seeds="[$s]" --variants='[clean]' \
+  --presets='[A1]' --name=_t1a${s}pm > outputs/logs/libero_t1a${s}pm.log 2>&1; done
