@@ -243,7 +243,8 @@ def test_oracle_reward_is_best_at_the_expert_segment():
 # ---------------------------------------------------------------------------- config errors
 @pytest.mark.parametrize("field, value, message", [
     ("teacher", "human", "--teacher"), ("demo_fraction", 1.5, "--demo_fraction"), ("alpha", 0.0, "--alpha"),
-    ("rerun", "web", "--rerun"), ("online_rows", "steps", "--online_rows"), ("grad_clip", "layer", "--grad_clip"), ("teacher", "oracle", "--online_rows=frames"),
+    ("rerun", "web", "--rerun"), ("online_rows", "steps", "--online_rows"), ("grad_clip", "layer", "--grad_clip"),
+    ("teacher", "oracle", "--online_rows=frames"), ("explore_noise", -0.01, "--explore_noise"),
 ])
 def test_config_errors_name_the_flag(field, value, message):
     frames = {"online_rows": "frames"} if message == "--online_rows=frames" else {}

@@ -18,7 +18,8 @@ from lerobot_magic.game.replay import demo_transitions
 from lerobot_magic.learner.objective import (LearnerObjective, SegmentBatch, actor_loss, bootstrap_discount,
                                              coupling_beta_at, critic_loss, learner_loss, segment_outcome,
                                              task_critic_loss)
-from lerobot_magic.segments import canonical_subgoal, subgoal_with_gradient_in, tangent_covector, tangent_parts
+from lerobot_magic.segments import (canonical_subgoal, subgoal_of, subgoal_with_gradient_in, tangent_covector,
+                                    tangent_parts)
 from lerobot_magic.teacher.signal import NoTeacher, OracleTeacher, teacher_signal
 from lerobot_policy_magic import MagicConfig
 
@@ -134,6 +135,29 @@ def test_extra_task_critic_updates_fit_q_task_alone(tiny, state_dataset_root):
     fresh = Players(copy.deepcopy(player_policy), pre, game)
     fresh.load_state_dict(state)  # resume restores the extra optimiser and its counter
     assert fresh.task_critic_updates == 31 and fresh.task_critic_opt.state_dict()["state"]
+
+
+def test_exploration_noise_moves_only_the_acting_subgoals_translation(tiny, state_dataset_root):
+    """`--explore_noise=sigma`: at one state, the acting subgoal's translation spreads by sigma metres around the
+    noiseless decision's (the same Brain draw), its rotation and gripper stay; the executed segment follows it."""
+    policy, pre = tiny
+    rows = demo_transitions(state_dataset_root, "local/pickcube_state", policy.config.horizon, policy.config.time_shift,
+                            policy.config.gamma, policy.config.position_scale, policy.obs_keys, num_demos=1,
+                            decision_steps=policy.config.n_action_steps)
+    n = 2000
+    obs = {k[len("obs/"):]: v[:1].repeat_interleave(n, 0) for k, v in rows.items() if k.startswith("obs/")}
+    decisions = {}
+    for sigma in (0.0, 0.02):
+        torch.manual_seed(0)
+        decisions[sigma] = Players(policy, pre, GameConfig(explore_noise=sigma)).decide(obs)
+    quiet, noisy = decisions[0.0].subgoal, decisions[0.02].subgoal
+    assert torch.equal(quiet[:, 3:], noisy[:, 3:])
+    offset_m = (noisy[:, :3] - quiet[:, :3]) * policy.config.position_scale
+    assert offset_m.std(0).numpy() == pytest.approx([0.02] * 3, rel=0.08)
+    assert offset_m.mean(0).abs().max() < 0.002
+    # The Muscle plans to the noisy subgoal: its segments' end points move with it.
+    moved = (subgoal_of(decisions[0.02].tau)[:, :3] - subgoal_of(decisions[0.0].tau)[:, :3]) * policy.config.position_scale
+    assert torch.corrcoef(torch.stack([moved[:, 0], offset_m[:, 0]]))[0, 1] > 0.5
 
 
 def test_only_expert_rows_teach_the_flow_brain_and_the_muscle(tiny):

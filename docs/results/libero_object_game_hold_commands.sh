@@ -101,3 +101,14 @@ for s in 0 1 2; do
 done; wait
 for s in 0 1 2; do $H --distill_weight=300 --grad_clip=per_module --tasks='[1]' --seeds="[$s]" --variants='[clean]' \
   --presets='[A1]' --name=_t1a${s}pm > outputs/logs/libero_t1a${s}pm.log 2>&1; done
+# 13. (2026-12-20, fourth session) A1 on other random streams of the checkpoint where every A0 variant but one lost
+#     placements (training seed 0; the same training placements, env_seed 100 000; game seeds 10-13): is the drop a
+#     property of some streams whatever the preset, or of A0?
+CK0=outputs/libero_magic/train_task1_clean_s0/checkpoints/last/pretrained_model
+for pair in "10 11" "12 13"; do (
+  for k in $pair; do
+    .venv/bin/magic-finetune --policy.path=$CK0 --env.task=libero_object/1 --dataset_root=outputs/libero_magic/task1_clean \
+      --dataset_repo_id=local/task1_clean --num_demos=30 --preset=A1 --seed=$k --env_seed=100000 --env_steps=2500 \
+      --eval_freq=2500 --eval_episodes=20 --eval_seed=3000000 --save_freq=2500 --log_freq=25 --distill_weight=300 \
+      --rerun=off --progress=false --output_dir=outputs/diag/task1_A1_stream$k > outputs/logs/task1_A1_stream$k.log 2>&1
+  done ) & done; wait

@@ -97,6 +97,10 @@ class GameConfig:
     learner_lr: float = 3e-4  # alpha^L_0
     learner_kappa: float = 0.9  # alpha^L_n = alpha^L_0 / (1 + n / schedule_n0)^learner_kappa
     subgoal_candidates: int = 1  # act with the best of this many Brain samples by Q_shaped (1: the sample itself)
+    # Exploration, as DDPG / TD3 explore: the acting subgoal's translation gets Gaussian noise of this std (metres)
+    # in the online episodes (never in evaluation), and the row stores the subgoal that ran. Without it every online
+    # row holds one subgoal per state, close to the policy's, and grad_g Q_task is not constrained by data (DESIGN.md).
+    explore_noise: float = 0.0
     distill_weight: float = 10.0  # fql actor: pull of the one-step policy towards the flow Brain (FQL's alpha)
     actor_q: str = "mean"  # fql actor: climb the twin heads' "mean" (FQL's default) or their "min" (pessimistic)
     # fql actor: weight of the Teacher's direction v_T (pulled back to the subgoal, gated by beta_t) in the one-step
@@ -224,6 +228,9 @@ class GameConfig:
             raise ValueError(f"--demo_fraction must be in [0, 1]; got {self.demo_fraction}")
         if self.distill_weight < 0:
             raise ValueError(f"--distill_weight must be >= 0; got {self.distill_weight}")
+        if self.explore_noise < 0:
+            raise ValueError(f"--explore_noise (metres: the std of the acting subgoal's translation noise) must be "
+                             f">= 0; got {self.explore_noise}")
         if self.alpha <= 0:
             raise ValueError(f"--alpha (entropy temperature) must be > 0 (Proposition 1); got {self.alpha}")
         if self.teacher_steps < 1 and self.teacher == "learned":

@@ -130,6 +130,9 @@ class Players:
         batch = self.policy_obs(obs, "")
         s = p.encode(batch)
         g = p.choose_subgoal(s)
+        if self.cfg.explore_noise > 0:  # in the segment encoding's units (position_scale metres per unit)
+            noise = torch.randn_like(g[..., :3]) * (self.cfg.explore_noise / p.config.position_scale)
+            g = torch.cat([g[..., :3] + noise, g[..., 3:]], -1)
         tcp = batch[OBS_TCP_POSE]
         tau = p.muscle.sample(s, g, tcp)
         actions = self.executable(tau, tcp)

@@ -1,0 +1,82 @@
+#!/bin/bash
+# issue 10, 2026-12-21: exploration noise on the acting subgoal (--explore_noise, metres of Gaussian noise on the
+# subgoal's translation in the online episodes, as DDPG / TD3 explore). Every online row so far held one subgoal per
+# state, close to the policy's own, so grad_g Q_task was not constrained by data (DESIGN.md "What makes grad_g Q_task
+# informative"). PickCube-v1 from 10 demos, the translation-invariant checkpoints of pickcube_n10_bad_teacher_commands.sh
+# rebuilt from scratch (as pickcube_n10_clip_commands.sh did, reproducing the committed games to the digit), the
+# settings of pickcube_n10_critic_parts_commands.sh report_w4 (translation+gripper parts, 5000 env steps, 30 episodes).
+#   tune:   seed 0 on the tuning seeds (1 000 000...), A1 at sigma 0 / 0.01 / 0.03
+#   report: seeds 0-2 on the report seeds (3 000 000...), A1 and A0_dir w4 (200-demo Teacher frozen) at the sigma
+#           written to outputs/explore/sigma after the tuning; the sigma = 0 baselines are the committed games of
+#           pickcube_n10_critic_parts.json ("A1, tg", "A0_dir w4, 200-demo T, tg").
+# Two lanes share one queue, from the repository root:
+#   bash docs/results/pickcube_n10_explore_commands.sh run & bash docs/results/pickcube_n10_explore_commands.sh run &
+#   bash docs/results/pickcube_n10_explore_commands.sh gather
+export OMP_NUM_THREADS=1
+O=outputs/badteacher D=outputs/datasets C=outputs/explore/claims G=outputs/explore/games
+mkdir -p $O $D $C $G outputs/logs
+L() { echo $O/learner_s$1/checkpoints/last/pretrained_model; }
+waitfor() { while [ ! -e "$1" ]; do sleep 15; done; }
+collect() {  # name num_demos extra...
+  [ -d $D/$1/meta ] || .venv/bin/magic-collect --task=PickCube-v1 --num_demos=$2 --workers=1 --seed=0 --output=$D/$1 \
+    --repo_id=local/$1 --progress=false "${@:3}" > outputs/logs/collect_$1.log 2>&1
+}
+train() {  # out dataset num_demos seed (as pickcube_n10_bad_teacher_commands.sh)
+  [ -f $1/summary.json ] && return
+  rm -rf $1
+  .venv/bin/magic-train --dataset_root=$2 --num_demos=$3 --output_dir=$1 --steps=3000 --num_threads=1 --seed=$4 \
+    --task=PickCube-v1 --eval_episodes=0 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
+    > outputs/logs/train_$(basename $1).log 2>&1
+}
+transplant() {  # seed teacher_dir name
+  [ -d $O/ckpt_$3_s$1 ] || .venv/bin/python benchmarks/transplant_teacher.py --learner=$(L $1) \
+    --teacher=$2/checkpoints/last/pretrained_model --output=$O/ckpt_$3_s$1 > outputs/logs/transplant_$3_s$1.log 2>&1
+}
+game() {  # name eval_seed preset ckpt seed extra...
+  local out=$G/$1
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  .venv/bin/magic-finetune --policy.path=$4 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+    --num_demos=10 --eval_episodes=30 --rerun=off --progress=false --env_steps=5000 --eval_freq=2500 \
+    --eval_seed=$2 --preset=$3 --seed=$5 --critic_gradient_parts=translation_gripper "${@:6}" \
+    --output_dir=$out > outputs/logs/explore_$1.log 2>&1
+}
+W4="--teacher_lr=0 --teacher_direction_weight=4"
+sigma() { waitfor outputs/explore/sigma; cat outputs/explore/sigma; }
+job() {
+  case $1 in
+    c10) collect pickcube_10 10 ;;
+    c200) collect pickcube_200 200 ;;
+    learner_s*) train $O/$1 $D/pickcube_10 10 ${1#learner_s} ;;
+    teacher200_s*) train $O/$1 $D/pickcube_200 200 ${1#teacher200_s} ;;
+    ckpts_s*) s=${1#ckpts_s}; transplant $s $O/teacher200_s$s t200 ;;
+    tune_A1_x*) x=${1#tune_A1_x}; game $1 1000000 A1 $(L 0) 0 --explore_noise=$x ;;
+    A1_x_s*) s=${1#A1_x_s}; x=$(sigma); game A1_x${x}_s$s 3000000 A1 $(L $s) $s --explore_noise=$x ;;
+    A0_dir_t200_w4_x_s*) s=${1#A0_dir_t200_w4_x_s}; x=$(sigma)
+      game A0_dir_t200_w4_x${x}_s$s 3000000 A0_dir $O/ckpt_t200_s$s $s $W4 --explore_noise=$x ;;
+  esac
+}
+deps() {
+  case $1 in
+    learner_s*) echo c10 ;; teacher200_s*) echo c200 ;;
+    ckpts_s*) s=${1#ckpts_s}; echo learner_s$s teacher200_s$s ;;
+    tune_*) echo learner_s0 ;;
+    A1_x_s*) echo learner_s${1##*_s} ;;
+    A0_*) echo ckpts_s${1##*_s} ;;
+  esac
+}
+if [ "$1" = run ]; then  # each lane claims the next unclaimed job (mkdir is atomic); deps come earlier in the list
+  JOBS="c10 c200 learner_s0 tune_A1_x0.0 tune_A1_x0.01 tune_A1_x0.03 learner_s1 learner_s2 teacher200_s0 teacher200_s1"
+  JOBS="$JOBS teacher200_s2 ckpts_s0 ckpts_s1 ckpts_s2"
+  for s in 0 1 2; do JOBS="$JOBS A1_x_s$s A0_dir_t200_w4_x_s$s"; done
+  for j in $JOBS; do
+    mkdir $C/$j 2>/dev/null || continue  # a stopped lane leaves its claim: remove that folder to run the job again
+    for d in $(deps $j); do waitfor $C/$d/done; done
+    echo "$(date +%T) $j"; job $j && touch $C/$j/done
+  done
+else
+  x=$(cat outputs/explore/sigma)
+  .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_explore --h1_against="A1, x$x" \
+    --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10, decision rows, --critic_gradient_parts=translation_gripper; x = --explore_noise (metres); w4 = --teacher_direction_weight=4 with the 200-demo Teacher frozen; the sigma = 0 baselines are pickcube_n10_critic_parts.json's A1, tg and A0_dir w4, 200-demo T, tg; commands in docs/results/pickcube_n10_explore_commands.sh" \
+    --runs="{\"A1, x$x\": \"$G/A1_x${x}_s{seed}\", \"A0_dir w4, 200-demo T, x$x\": \"$G/A0_dir_t200_w4_x${x}_s{seed}\"}"
+fi
