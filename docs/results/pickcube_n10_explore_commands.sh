@@ -74,6 +74,36 @@ if [ "$1" = run ]; then  # each lane claims the next unclaimed job (mkdir is ato
     for d in $(deps $j); do waitfor $C/$d/done; done
     echo "$(date +%T) $j"; job $j && touch $C/$j/done
   done
+elif [ "$1" = tune_extra ]; then  # run by hand beside the queue: more Q_task fitting, and self-imitation with exploration
+  game tune_A1_x0.01_tc8 1000000 A1 $(L 0) 0 --explore_noise=0.01 --task_critic_updates=8
+  game tune_A1_x0.03_join 1000000 A1 $(L 0) 0 --explore_noise=0.03 --successes_join_demos=frames
+elif [ "$1" = probe ]; then  # the tuning games' critics on the Learner's own states against the expert's lookahead
+  .venv/bin/python benchmarks/teacher_on_policy.py --checkpoints="[$G/tune_A1_x0.0/checkpoints/last/pretrained_model,$G/tune_A1_x0.01/checkpoints/last/pretrained_model,$G/tune_A1_x0.03/checkpoints/last/pretrained_model]" \
+    --episodes=30 --output_dir=outputs/explore --name=on_policy_tune
+  .venv/bin/python benchmarks/teacher_on_policy.py --checkpoints="[$G/tune_A1_x0.01_tc8/checkpoints/last/pretrained_model]" \
+    --episodes=30 --output_dir=outputs/explore --name=on_policy_tune_tc8
+elif [ "$1" = tuning_json ]; then  # the tuning games and the probes in one results file
+  .venv/bin/python - <<'PY'
+import json
+from pathlib import Path
+G = Path("outputs/explore/games")
+probes = {}
+for f in ("on_policy_tune", "on_policy_tune_tc8"):
+    for ck, v in json.loads(Path(f"outputs/explore/{f}.json").read_text())["checkpoints"].items():
+        probes[ck.split("/")[3]] = {part: v["summary"][part] for part in ("all", "failed_episodes", "before_grasp")}
+runs = {}
+for run in sorted(G.glob("tune_*")):
+    summary = json.loads((run / "summary.json").read_text())
+    runs[run.name] = {"evals": summary["evals"], "critic_auc": summary.get("critic_auc"),
+                      "on_policy": probes.get(run.name)}
+out = {"what": "PickCube-v1 from 10 demos, A1 from the seed-0 translation-invariant checkpoint, tuning seeds 1 000 000..., "
+               "30 episodes, 5000 env steps; x = --explore_noise (metres), tc8 = --task_critic_updates=8, join = "
+               "--successes_join_demos=frames; on_policy = benchmarks/teacher_on_policy.py on the game's last checkpoint "
+               "(30 tuning episodes; critic_cos = cos(grad_g Q_task, the oracle's pulled-back direction) in the 7-D tangent)",
+       "commands": "docs/results/pickcube_n10_explore_commands.sh (run, tune_extra, probe)", "runs": runs}
+Path("docs/results/pickcube_n10_explore_tuning.json").write_text(json.dumps(out, indent=1))
+print({k: ([round(e["success_once"] * 100) for e in v["evals"]], v["on_policy"] and v["on_policy"]["failed_episodes"]["critic_cos_mean"]) for k, v in runs.items()})
+PY
 else
   x=$(cat outputs/explore/sigma)
   .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_explore --h1_against="A1, x$x" \
