@@ -74,6 +74,30 @@ if [ "$1" = run ]; then  # each lane claims the next unclaimed job (mkdir is ato
     for d in $(deps $j); do waitfor $C/$d/done; done
     echo "$(date +%T) $j"; job $j && touch $C/$j/done
   done
+elif [ "$1" = spread ]; then  # how far the acting subgoal varies at a state without exploration (64 draws of z, 40 states)
+  .venv/bin/python - <<'PY'
+import torch
+from lerobot.policies.factory import make_pre_post_processors
+import lerobot_policy_magic  # noqa: F401
+from lerobot_policy_magic import MagicPolicy
+from lerobot_magic.game.config import GameConfig
+from lerobot_magic.game.players import Players
+from lerobot_magic.game.replay import demo_transitions
+torch.set_num_threads(1); torch.manual_seed(0)
+ck = "outputs/badteacher/learner_s0/checkpoints/last/pretrained_model"
+policy = MagicPolicy.from_pretrained(ck); policy.config.brain_actor = "one_step"  # as the game acts
+pre, _ = make_pre_post_processors(policy.config, pretrained_path=ck)
+c = policy.config
+rows = demo_transitions("outputs/datasets/pickcube_200", "local/pickcube_200", c.horizon, c.time_shift, c.gamma,
+                        c.position_scale, policy.obs_keys, num_demos=200, decision_steps=c.n_action_steps)
+players = Players(policy, pre, GameConfig(dataset_root="outputs/datasets/pickcube_10"))
+spread = []
+for i in torch.arange(0, rows["reward"].shape[0], 97)[:40]:
+    obs = {k[4:]: v[i : i + 1].repeat_interleave(64, 0) for k, v in rows.items() if k.startswith("obs/")}
+    spread.append(players.decide(obs).subgoal[:, :3].std(0).norm().item() * c.position_scale)
+spread.sort()
+print(f"subgoal translation spread over z (m): median {spread[len(spread) // 2]:.5f}, min {spread[0]:.5f}, max {spread[-1]:.5f}")
+PY
 elif [ "$1" = tune_extra ]; then  # run by hand beside the queue: more Q_task fitting, and self-imitation with exploration
   game tune_A1_x0.01_tc8 1000000 A1 $(L 0) 0 --explore_noise=0.01 --task_critic_updates=8
   game tune_A1_x0.03_join 1000000 A1 $(L 0) 0 --explore_noise=0.03 --successes_join_demos=frames
