@@ -233,6 +233,23 @@ def test_missing_or_partial_libero_assets_name_the_fix(monkeypatch, tmp_path):
         assets.libero_assets()
 
 
+def test_each_libero_install_gets_its_own_config_folder(monkeypatch, tmp_path):
+    """hf-libero writes absolute paths into its config on first import and reads them back ever after: a second
+    virtual environment must not inherit the first one's (a deleted clone's files)."""
+    import importlib.util
+    from types import SimpleNamespace
+
+    from lerobot_magic.envs import libero_assets as assets
+
+    installed = assets.libero_config_dir()
+    assert installed.parent == Path.home() / ".cache" / "lerobot_magic" / "libero"
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name: SimpleNamespace(submodule_search_locations=[str(tmp_path / "other_venv" / name)]))
+    other = assets.libero_config_dir()
+    assert other != installed and other.parent == installed.parent
+    assert assets.libero_config_dir() == other  # the same install, the same folder
+
+
 @pytest.mark.timeout(600)
 def test_a_libero_object_task_builds_resets_and_steps_with_the_installed_assets():
     """LeRobot's own libero env on libero_object task 0, its meshes from the `[libero]` extra's wheels (no Hub):

@@ -15,6 +15,7 @@ tasks build, reset and step with them (tests/test_libero.py, DESIGN.md "LIBERO's
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import os
 from pathlib import Path
@@ -43,11 +44,22 @@ def libero_assets() -> Path:
     return root
 
 
+def libero_config_dir() -> Path:
+    """Where hf-libero's config goes: one folder per installed hf-libero. LIBERO writes its config once, on its first
+    import, with the absolute paths of its BDDL files and init states, and reads it back ever after; one shared
+    folder would send a second virtual environment (a fresh clone's) to the first one's files, gone once it is
+    deleted."""
+    spec = importlib.util.find_spec("libero")
+    found = spec is not None and spec.submodule_search_locations
+    where = str(Path(next(iter(spec.submodule_search_locations))).resolve()) if found else "not installed"
+    return Path.home() / ".cache" / "lerobot_magic" / "libero" / hashlib.sha1(where.encode()).hexdigest()[:12]
+
+
 def use_libero_assets() -> Path:
     """Point hf-libero at the installed asset tree (before any LIBERO env is built); returns it. LIBERO writes
-    its config on import: it goes under ~/.cache unless LIBERO_CONFIG_PATH says otherwise."""
+    its config on import: it goes to `libero_config_dir()` unless LIBERO_CONFIG_PATH says otherwise."""
     root = libero_assets()
-    os.environ.setdefault("LIBERO_CONFIG_PATH", str(Path.home() / ".cache" / "lerobot_magic" / "libero"))
+    os.environ.setdefault("LIBERO_CONFIG_PATH", str(libero_config_dir()))
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless: robosuite renders through EGL (Mesa's llvmpipe here)
     try:
         import libero.libero as libero_paths
