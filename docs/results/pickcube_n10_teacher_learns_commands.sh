@@ -1,0 +1,65 @@
+#!/bin/bash
+# issue 10, 2026-12-21 (second session): a Teacher that keeps learning from the Learner's successes.
+# The one route that has moved PickCube from 10 demos is the Teacher's direction in the actor, and only with a
+# Teacher that knows more than the Learner's BC (a 200-demo Teacher: 34 -> 58 % with beta = 1; the 10-demo one
+# ranks the expert's segment above the Learner's in 22-28 % of the decisions). Here the Teacher is not given more
+# expert data: `--successes_join_demos=frames` turns each successful online episode into a D_E demonstration, so
+# the (still training) Teacher's positives grow with the Learner's own successes, the coupling (A0_dir, agreement)
+# decides where to trust it, and A1 gets the same joins (its BC and Muscle see them too): the difference between
+# the two is the Teacher's. Settings of pickcube_n10_explore_commands.sh (translation-invariant 10-demo
+# checkpoints rebuilt from scratch, translation+gripper parts, 30 episodes), but 10 000 env steps.
+#   tune:   seed 0 on the tuning seeds (1 000 000...): A0_dir w4 with / without joins, A1 with joins; then
+#           pickcube_n10_teacher_learns_tuning.sh (what the Teacher knows on the Learner's states after each game)
+#   report: the tuning showed no gain and a Teacher that stops ranking the expert above the Learner, so the report
+#           checks that mechanism on seeds 1, 2 (pickcube_n10_teacher_learns_report.sh) instead of a success race
+# Two lanes share one queue, from the repository root:
+#   bash docs/results/pickcube_n10_teacher_learns_commands.sh run & bash docs/results/pickcube_n10_teacher_learns_commands.sh run &
+export OMP_NUM_THREADS=1
+O=outputs/badteacher D=outputs/datasets C=outputs/teacher_learns/claims G=outputs/teacher_learns/games
+mkdir -p $O $D $C $G outputs/logs
+L() { echo $O/learner_s$1/checkpoints/last/pretrained_model; }
+waitfor() { while [ ! -e "$1" ]; do sleep 15; done; }
+collect() {  # name num_demos extra...
+  [ -d $D/$1/meta ] || .venv/bin/magic-collect --task=PickCube-v1 --num_demos=$2 --workers=1 --seed=0 --output=$D/$1 \
+    --repo_id=local/$1 --progress=false "${@:3}" > outputs/logs/collect_$1.log 2>&1
+}
+train() {  # out dataset num_demos seed (as pickcube_n10_bad_teacher_commands.sh)
+  [ -f $1/summary.json ] && return
+  rm -rf $1
+  .venv/bin/magic-train --dataset_root=$2 --num_demos=$3 --output_dir=$1 --steps=3000 --num_threads=1 --seed=$4 \
+    --task=PickCube-v1 --eval_episodes=0 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
+    > outputs/logs/train_$(basename $1).log 2>&1
+}
+game() {  # name eval_seed preset ckpt seed extra...
+  local out=$G/$1
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  .venv/bin/magic-finetune --policy.path=$4 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+    --num_demos=10 --eval_episodes=30 --rerun=off --progress=false --env_steps=10000 --eval_freq=2500 \
+    --eval_seed=$2 --preset=$3 --seed=$5 --critic_gradient_parts=translation_gripper "${@:6}" \
+    --output_dir=$out > outputs/logs/teacher_learns_$1.log 2>&1
+}
+W4="--teacher_direction_weight=4" JOIN="--successes_join_demos=frames"
+job() {
+  case $1 in
+    c10) collect pickcube_10 10 ;;
+    learner_s*) train $O/$1 $D/pickcube_10 10 ${1#learner_s} ;;
+    tune_A0_dir_w4_join) game $1 1000000 A0_dir $(L 0) 0 $W4 $JOIN ;;
+    tune_A0_dir_w4) game $1 1000000 A0_dir $(L 0) 0 $W4 ;;
+    tune_A1_join) game $1 1000000 A1 $(L 0) 0 $JOIN ;;
+  esac
+}
+deps() {
+  case $1 in
+    learner_s*) echo c10 ;;
+    tune_*) echo learner_s0 ;;
+  esac
+}
+if [ "$1" = run ]; then  # each lane claims the next unclaimed job (mkdir is atomic); deps come earlier in the list
+  JOBS="c10 learner_s0 tune_A0_dir_w4_join tune_A1_join learner_s1 tune_A0_dir_w4 learner_s2"
+  for j in $JOBS; do
+    mkdir $C/$j 2>/dev/null || continue  # a stopped lane leaves its claim: remove that folder to run the job again
+    for d in $(deps $j); do waitfor $C/$d/done; done
+    echo "$(date +%T) $j"; job $j && touch $C/$j/done
+  done
+fi
