@@ -10,26 +10,9 @@
 # Run on 2026-12-20 as far as seed 0 (its four games): the logged norms showed the joint clip almost never binds on
 # PickCube (A0's total norm 1-6, A1's under 1.3, against the bound 10), so the queue was stopped there (its seed-1 and
 # seed-2 claims made by hand) and the cores went to LIBERO task 1, where it binds (libero_object_game_hold step 12).
-export OMP_NUM_THREADS=1
-O=outputs/badteacher D=outputs/datasets C=outputs/clip/claims
-mkdir -p $O $D $C outputs/logs
-L() { echo $O/learner_s$1/checkpoints/last/pretrained_model; }
-waitfor() { while [ ! -e "$1" ]; do sleep 15; done; }
-collect() {  # name num_demos extra...
-  [ -d $D/$1/meta ] || .venv/bin/magic-collect --task=PickCube-v1 --num_demos=$2 --workers=1 --seed=0 --output=$D/$1 \
-    --repo_id=local/$1 --progress=false "${@:3}" > outputs/logs/collect_$1.log 2>&1
-}
-train() {  # out dataset num_demos seed (as pickcube_n10_bad_teacher_commands.sh)
-  [ -f $1/summary.json ] && return
-  rm -rf $1
-  .venv/bin/magic-train --dataset_root=$2 --num_demos=$3 --output_dir=$1 --steps=3000 --num_threads=1 --seed=$4 \
-    --task=PickCube-v1 --eval_episodes=0 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
-    > outputs/logs/train_$(basename $1).log 2>&1
-}
-transplant() {  # seed teacher_dir name
-  [ -d $O/ckpt_$3_s$1 ] || .venv/bin/python benchmarks/transplant_teacher.py --learner=$(L $1) \
-    --teacher=$2/checkpoints/last/pretrained_model --output=$O/ckpt_$3_s$1 > outputs/logs/transplant_$3_s$1.log 2>&1
-}
+source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, run_queue
+C=outputs/clip/claims
+mkdir -p $C
 game() {  # name preset ckpt seed extra...: report seeds, as pickcube_n10_critic_parts_commands.sh report_w4
   local out=outputs/clip/games/$1
   [ -f $out/summary.json ] && return
@@ -69,11 +52,7 @@ if [ "$1" = run ]; then  # each lane claims the next unclaimed job (mkdir is ato
     JOBS="$JOBS learner_s$s teacher_adv_s$s teacher200_s$s ckpts_s$s A0_dir_t200_w4_pm_s$s A0_dir_adv_w4_pm_s$s A1_pm_s$s"
     [ $s = 0 ] && JOBS="$JOBS A0_dir_t200_w4_joint_s0"
   done
-  for j in $JOBS; do
-    mkdir $C/$j 2>/dev/null || continue  # a stopped lane leaves its claim: remove that folder to run the job again
-    for d in $(deps $j); do waitfor $C/$d/done; done
-    echo "$(date +%T) $j"; job $j && touch $C/$j/done
-  done
+  run_queue $JOBS
 elif [ "$1" = norms ]; then  # the Learner's gradient norms (before clipping) in the logged updates, per module
   .venv/bin/python - <<'PY'
 import json, statistics

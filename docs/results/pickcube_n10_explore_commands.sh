@@ -12,26 +12,9 @@
 # Two lanes share one queue, from the repository root:
 #   bash docs/results/pickcube_n10_explore_commands.sh run & bash docs/results/pickcube_n10_explore_commands.sh run &
 #   bash docs/results/pickcube_n10_explore_commands.sh gather
-export OMP_NUM_THREADS=1
-O=outputs/badteacher D=outputs/datasets C=outputs/explore/claims G=outputs/explore/games
-mkdir -p $O $D $C $G outputs/logs
-L() { echo $O/learner_s$1/checkpoints/last/pretrained_model; }
-waitfor() { while [ ! -e "$1" ]; do sleep 15; done; }
-collect() {  # name num_demos extra...
-  [ -d $D/$1/meta ] || .venv/bin/magic-collect --task=PickCube-v1 --num_demos=$2 --workers=1 --seed=0 --output=$D/$1 \
-    --repo_id=local/$1 --progress=false "${@:3}" > outputs/logs/collect_$1.log 2>&1
-}
-train() {  # out dataset num_demos seed (as pickcube_n10_bad_teacher_commands.sh)
-  [ -f $1/summary.json ] && return
-  rm -rf $1
-  .venv/bin/magic-train --dataset_root=$2 --num_demos=$3 --output_dir=$1 --steps=3000 --num_threads=1 --seed=$4 \
-    --task=PickCube-v1 --eval_episodes=0 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
-    > outputs/logs/train_$(basename $1).log 2>&1
-}
-transplant() {  # seed teacher_dir name
-  [ -d $O/ckpt_$3_s$1 ] || .venv/bin/python benchmarks/transplant_teacher.py --learner=$(L $1) \
-    --teacher=$2/checkpoints/last/pretrained_model --output=$O/ckpt_$3_s$1 > outputs/logs/transplant_$3_s$1.log 2>&1
-}
+source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, run_queue
+C=outputs/explore/claims G=outputs/explore/games
+mkdir -p $C $G
 game() {  # name eval_seed preset ckpt seed extra...
   local out=$G/$1
   [ -f $out/summary.json ] && return
@@ -69,11 +52,7 @@ if [ "$1" = run ]; then  # each lane claims the next unclaimed job (mkdir is ato
   JOBS="c10 c200 learner_s0 tune_A1_x0.0 tune_A1_x0.01 tune_A1_x0.03 learner_s1 learner_s2 teacher200_s0 teacher200_s1"
   JOBS="$JOBS teacher200_s2 ckpts_s0 ckpts_s1 ckpts_s2"
   for s in 0 1 2; do JOBS="$JOBS A1_x_s$s A0_dir_t200_w4_x_s$s"; done
-  for j in $JOBS; do
-    mkdir $C/$j 2>/dev/null || continue  # a stopped lane leaves its claim: remove that folder to run the job again
-    for d in $(deps $j); do waitfor $C/$d/done; done
-    echo "$(date +%T) $j"; job $j && touch $C/$j/done
-  done
+  run_queue $JOBS
 elif [ "$1" = spread ]; then  # how far the acting subgoal varies at a state without exploration (64 draws of z, 40 states)
   .venv/bin/python - <<'PY'
 import torch

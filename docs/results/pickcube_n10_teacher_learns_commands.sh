@@ -14,22 +14,9 @@
 #           checks that mechanism on seeds 1, 2 (pickcube_n10_teacher_learns_report.sh) instead of a success race
 # Two lanes share one queue, from the repository root:
 #   bash docs/results/pickcube_n10_teacher_learns_commands.sh run & bash docs/results/pickcube_n10_teacher_learns_commands.sh run &
-export OMP_NUM_THREADS=1
-O=outputs/badteacher D=outputs/datasets C=outputs/teacher_learns/claims G=outputs/teacher_learns/games
-mkdir -p $O $D $C $G outputs/logs
-L() { echo $O/learner_s$1/checkpoints/last/pretrained_model; }
-waitfor() { while [ ! -e "$1" ]; do sleep 15; done; }
-collect() {  # name num_demos extra...
-  [ -d $D/$1/meta ] || .venv/bin/magic-collect --task=PickCube-v1 --num_demos=$2 --workers=1 --seed=0 --output=$D/$1 \
-    --repo_id=local/$1 --progress=false "${@:3}" > outputs/logs/collect_$1.log 2>&1
-}
-train() {  # out dataset num_demos seed (as pickcube_n10_bad_teacher_commands.sh)
-  [ -f $1/summary.json ] && return
-  rm -rf $1
-  .venv/bin/magic-train --dataset_root=$2 --num_demos=$3 --output_dir=$1 --steps=3000 --num_threads=1 --seed=$4 \
-    --task=PickCube-v1 --eval_episodes=0 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
-    > outputs/logs/train_$(basename $1).log 2>&1
-}
+source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, run_queue
+C=outputs/teacher_learns/claims G=outputs/teacher_learns/games
+mkdir -p $C $G
 game() {  # name eval_seed preset ckpt seed extra...
   local out=$G/$1
   [ -f $out/summary.json ] && return
@@ -57,9 +44,5 @@ deps() {
 }
 if [ "$1" = run ]; then  # each lane claims the next unclaimed job (mkdir is atomic); deps come earlier in the list
   JOBS="c10 learner_s0 tune_A0_dir_w4_join tune_A1_join learner_s1 tune_A0_dir_w4 learner_s2"
-  for j in $JOBS; do
-    mkdir $C/$j 2>/dev/null || continue  # a stopped lane leaves its claim: remove that folder to run the job again
-    for d in $(deps $j); do waitfor $C/$d/done; done
-    echo "$(date +%T) $j"; job $j && touch $C/$j/done
-  done
+  run_queue $JOBS
 fi

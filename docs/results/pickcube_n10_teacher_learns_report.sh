@@ -8,11 +8,9 @@
 #   bash docs/results/pickcube_n10_teacher_learns_report.sh run & bash docs/results/pickcube_n10_teacher_learns_report.sh run &
 #   bash docs/results/pickcube_n10_teacher_learns_report.sh json
 #   bash docs/results/pickcube_n10_teacher_learns_report.sh plot   (with the tuning json: seed 0 beside seeds 1, 2)
-export OMP_NUM_THREADS=1
-O=outputs/badteacher D=outputs/datasets C=outputs/teacher_learns/claims G=outputs/teacher_learns/games P=outputs/teacher_learns/report_probes
-mkdir -p $C $G $P outputs/logs
-L() { echo $O/learner_s$1/checkpoints/last/pretrained_model; }
-waitfor() { while [ ! -e "$1" ]; do sleep 15; done; }
+source docs/results/pickcube_n10_lib.sh  # L, waitfor, run_queue
+C=outputs/teacher_learns/claims G=outputs/teacher_learns/games P=outputs/teacher_learns/report_probes
+mkdir -p $C $G $P
 game() {  # name ckpt seed extra...
   local out=$G/$1
   [ -f $out/summary.json ] && return
@@ -44,11 +42,7 @@ deps() {
 if [ "$1" = run ]; then
   JOBS="A0_dir_w4_join_5k_s1 A0_dir_w4_5k_s1 A0_dir_w4_join_5k_s2 A0_dir_w4_5k_s2 probe_offline_s1 probe_offline_s2"
   for s in 1 2; do JOBS="$JOBS probe_A0_dir_w4_join_5k_s$s probe_A0_dir_w4_5k_s$s"; done
-  for j in $JOBS; do
-    mkdir $C/$j 2>/dev/null || continue
-    for d in $(deps $j); do waitfor $C/$d/done; done
-    echo "$(date +%T) $j"; job $j && touch $C/$j/done
-  done
+  run_queue $JOBS
 elif [ "$1" = plot ]; then
   .venv/bin/python - <<'PY'
 import json

@@ -1,0 +1,32 @@
+#!/bin/bash
+# Shared by the PickCube-v1 10-demo commands files (pickcube_n10_clip, _explore, _teacher_learns...): the datasets, the
+# translation-invariant checkpoints of pickcube_n10_bad_teacher_commands.sh rebuilt from scratch, and a job queue that
+# several lanes share. Sourced, never run; the caller sets C (its claims folder) and defines job() and deps().
+export OMP_NUM_THREADS=1
+O=outputs/badteacher D=outputs/datasets
+mkdir -p $O $D outputs/logs
+L() { echo $O/learner_s$1/checkpoints/last/pretrained_model; }
+waitfor() { while [ ! -e "$1" ]; do sleep 15; done; }
+collect() {  # name num_demos extra...
+  [ -d $D/$1/meta ] || .venv/bin/magic-collect --task=PickCube-v1 --num_demos=$2 --workers=1 --seed=0 --output=$D/$1 \
+    --repo_id=local/$1 --progress=false "${@:3}" > outputs/logs/collect_$1.log 2>&1
+}
+train() {  # out dataset num_demos seed (as pickcube_n10_bad_teacher_commands.sh)
+  [ -f $1/summary.json ] && return
+  rm -rf $1
+  .venv/bin/magic-train --dataset_root=$2 --num_demos=$3 --output_dir=$1 --steps=3000 --num_threads=1 --seed=$4 \
+    --task=PickCube-v1 --eval_episodes=0 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
+    > outputs/logs/train_$(basename $1).log 2>&1
+}
+transplant() {  # seed teacher_dir name: the seed's learner with another checkpoint's Teacher
+  [ -d $O/ckpt_$3_s$1 ] || .venv/bin/python benchmarks/transplant_teacher.py --learner=$(L $1) \
+    --teacher=$2/checkpoints/last/pretrained_model --output=$O/ckpt_$3_s$1 > outputs/logs/transplant_$3_s$1.log 2>&1
+}
+run_queue() {  # job...: each lane claims the next unclaimed job (mkdir is atomic); deps come earlier in the list
+  mkdir -p $C
+  for j in "$@"; do
+    mkdir $C/$j 2>/dev/null || continue  # a stopped lane leaves its claim: remove that folder to run the job again
+    for d in $(deps $j); do waitfor $C/$d/done; done
+    echo "$(date +%T) $j"; job $j && touch $C/$j/done
+  done
+}
