@@ -3,7 +3,8 @@
 # still-training Teacher stops preferring the expert's segment over the Learner's on the Learner's own states
 # (pickcube_n10_teacher_learns_tuning.json). This checks that on the other training seeds (1, 2) and on the
 # report seeds: A0_dir w4 with and without joins, 5000 env steps, then benchmarks/teacher_on_policy.py on each
-# game's last checkpoint and on the offline checkpoint, over 30 report-seed episodes (3 000 000...).
+# game's last checkpoint and on the offline checkpoint, over 30 report-seed episodes (3 000 000...). Then the same game
+# with the Teacher frozen (--teacher_lr=0), since the isolated probe showed its own training lowers its ranking.
 # Run after pickcube_n10_teacher_learns_commands.sh has built the checkpoints; lanes as there:
 #   bash docs/results/pickcube_n10_teacher_learns_report.sh run & bash docs/results/pickcube_n10_teacher_learns_report.sh run &
 #   bash docs/results/pickcube_n10_teacher_learns_report.sh json
@@ -28,6 +29,7 @@ job() {
   case $1 in
     A0_dir_w4_join_5k_s*) s=${1##*_s}; game $1 $(L $s) $s --successes_join_demos=frames ;;
     A0_dir_w4_5k_s*) s=${1##*_s}; game $1 $(L $s) $s ;;
+    A0_dir_w4_frozen_5k_s*) s=${1##*_s}; game $1 $(L $s) $s --teacher_lr=0 ;;
     probe_offline_s*) s=${1##*_s}; probe offline_s$s $(L $s) ;;
     probe_A0_*) r=${1#probe_}; probe $r $G/$r/checkpoints/last/pretrained_model ;;
   esac
@@ -42,6 +44,7 @@ deps() {
 if [ "$1" = run ]; then
   JOBS="A0_dir_w4_join_5k_s1 A0_dir_w4_5k_s1 A0_dir_w4_join_5k_s2 A0_dir_w4_5k_s2 probe_offline_s1 probe_offline_s2"
   for s in 1 2; do JOBS="$JOBS probe_A0_dir_w4_join_5k_s$s probe_A0_dir_w4_5k_s$s"; done
+  JOBS="$JOBS A0_dir_w4_frozen_5k_s1 A0_dir_w4_frozen_5k_s2"  # added after the rest: does the Teacher's own training matter?
   run_queue $JOBS
 elif [ "$1" = plot ]; then
   .venv/bin/python - <<'PY'
@@ -55,12 +58,15 @@ report = json.loads((R / "pickcube_n10_teacher_learns.json").read_text())["runs"
 tuning = json.loads((R / "pickcube_n10_teacher_learns_tuning.json").read_text())
 fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
 for seed, runs in ((0, {"": tuning["runs"]["tune_A0_dir_w4"], "join": tuning["runs"]["tune_A0_dir_w4_join"]}),
-                   (1, {"": report["A0_dir_w4_5k_s1"], "join": report["A0_dir_w4_join_5k_s1"]}),
-                   (2, {"": report["A0_dir_w4_5k_s2"], "join": report["A0_dir_w4_join_5k_s2"]})):
+                   (1, {"": report["A0_dir_w4_5k_s1"], "join": report["A0_dir_w4_join_5k_s1"],
+                        "frozen": report["A0_dir_w4_frozen_5k_s1"]}),
+                   (2, {"": report["A0_dir_w4_5k_s2"], "join": report["A0_dir_w4_join_5k_s2"],
+                        "frozen": report["A0_dir_w4_frozen_5k_s2"]})):
     for kind, run in runs.items():
         ev = run["evals"]
-        ax.plot([e["env_step"] for e in ev], [100 * e["success_once"] for e in ev], f"C{seed}" + ("--" if kind else "-"),
-                marker="o", label=f"seed {seed}{' (tuning seeds)' if seed == 0 else ''}, {'joins' if kind else 'no joins'}")
+        style, label = {"": ("-", "no joins"), "join": ("--", "joins"), "frozen": (":", "no joins, Teacher frozen")}[kind]
+        ax.plot([e["env_step"] for e in ev], [100 * e["success_once"] for e in ev], f"C{seed}" + style,
+                marker="o", label=f"seed {seed}{' (tuning seeds)' if seed == 0 else ''}, {label}")
 ax.set(xlabel="env steps", ylabel="success_once %", title="A0_dir w4: successes joining D_E or not")
 ax.legend(fontsize=7)
 offline = {0: tuning["offline_checkpoint_on_policy"], 1: report["offline_s1"], 2: report["offline_s2"]}
@@ -93,15 +99,21 @@ for f in sorted(P.glob("*.json")):
         s = json.loads(game.read_text())
         rows[f.stem]["evals"] = s["evals"]
         rows[f.stem]["success_rows_joined"] = s.get("success_rows_joined")
+for game in sorted(G.glob("A0_dir_w4_frozen_5k_s*")):  # no probe: success and beta only
+    s = json.loads((game / "summary.json").read_text())
+    rows[game.name] = {"evals": s["evals"], "beta": s["beta"]}
 out = {"what": "PickCube-v1 from 10 demos, training seeds 1 and 2 (seed 0 tuned: pickcube_n10_teacher_learns_tuning.json), "
                "A0_dir with --teacher_direction_weight=4 --critic_gradient_parts=translation_gripper, 5000 env steps, "
                "evaluated on 30 report seeds (3 000 000...); join = --successes_join_demos=frames; then "
                "benchmarks/teacher_on_policy.py --seed=3000000 --episodes=30 on each game's last checkpoint and on the "
                "offline checkpoint (ranks_expert_higher: R_T(expert's segment) > R_T(Learner's) per decision on the "
-               "Learner's own states)",
+               "Learner's own states); frozen = --teacher_lr=0 (the offline Teacher kept as it is)",
        "commands": "docs/results/pickcube_n10_teacher_learns_report.sh", "runs": rows}
 Path("docs/results/pickcube_n10_teacher_learns.json").write_text(json.dumps(out, indent=1))
 for k, v in rows.items():
+    if "failed_episodes" not in v:
+        print(k, [round(e["success_once"] * 100) for e in v["evals"]], round(v["beta"]["mean"], 3))
+        continue
     print(k, v["failed_episodes"]["ranks_expert_higher"], v["failed_episodes"]["teacher_cos_mean"],
           [round(e["success_once"] * 100) for e in v.get("evals", [])], v.get("success_rows_joined"))
 PY
