@@ -12,18 +12,10 @@
 # Two lanes share one queue, from the repository root:
 #   bash docs/results/pickcube_n10_explore_commands.sh run & bash docs/results/pickcube_n10_explore_commands.sh run &
 #   bash docs/results/pickcube_n10_explore_commands.sh gather
-source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, run_queue
+source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, run_queue
 C=outputs/explore/claims G=outputs/explore/games
 mkdir -p $C $G
-game() {  # name eval_seed preset ckpt seed extra...
-  local out=$G/$1
-  [ -f $out/summary.json ] && return
-  rm -rf $out
-  .venv/bin/magic-finetune --policy.path=$4 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
-    --num_demos=10 --eval_episodes=30 --rerun=off --progress=false --env_steps=5000 --eval_freq=2500 \
-    --eval_seed=$2 --preset=$3 --seed=$5 --critic_gradient_parts=translation_gripper "${@:6}" \
-    --output_dir=$out > outputs/logs/explore_$1.log 2>&1
-}
+GAME_STEPS=5000 GAME_TAG=explore  # game() of the lib
 W4="--teacher_lr=0 --teacher_direction_weight=4"
 sigma() { waitfor outputs/explore/sigma; cat outputs/explore/sigma; }
 job() {

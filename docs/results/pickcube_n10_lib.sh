@@ -1,7 +1,8 @@
 #!/bin/bash
 # Shared by the PickCube-v1 10-demo commands files (pickcube_n10_clip, _explore, _teacher_learns...): the datasets, the
 # translation-invariant checkpoints of pickcube_n10_bad_teacher_commands.sh rebuilt from scratch, and a job queue that
-# several lanes share. Sourced, never run; the caller sets C (its claims folder) and defines job() and deps().
+# several lanes share. Sourced, never run; the caller sets C (its claims folder), G (its games folder) and defines
+# job() and deps().
 export OMP_NUM_THREADS=1
 O=outputs/badteacher D=outputs/datasets
 mkdir -p $O $D outputs/logs
@@ -21,6 +22,15 @@ train() {  # out dataset num_demos seed (as pickcube_n10_bad_teacher_commands.sh
 transplant() {  # seed teacher_dir name: the seed's learner with another checkpoint's Teacher
   [ -d $O/ckpt_$3_s$1 ] || .venv/bin/python benchmarks/transplant_teacher.py --learner=$(L $1) \
     --teacher=$2/checkpoints/last/pretrained_model --output=$O/ckpt_$3_s$1 > outputs/logs/transplant_$3_s$1.log 2>&1
+}
+game() {  # name eval_seed preset ckpt seed extra...: a game into $G/<name>, $GAME_STEPS env steps, its log tagged $GAME_TAG
+  local out=$G/$1
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  .venv/bin/magic-finetune --policy.path=$4 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+    --num_demos=10 --eval_episodes=30 --rerun=off --progress=false --env_steps=${GAME_STEPS:-5000} --eval_freq=2500 \
+    --eval_seed=$2 --preset=$3 --seed=$5 --critic_gradient_parts=translation_gripper "${@:6}" \
+    --output_dir=$out > outputs/logs/${GAME_TAG:-game}_$1.log 2>&1
 }
 run_queue() {  # job...: each lane claims the next unclaimed job (mkdir is atomic); deps come earlier in the list
   mkdir -p $C

@@ -14,18 +14,10 @@
 #           checks that mechanism on seeds 1, 2 (pickcube_n10_teacher_learns_report.sh) instead of a success race
 # Two lanes share one queue, from the repository root:
 #   bash docs/results/pickcube_n10_teacher_learns_commands.sh run & bash docs/results/pickcube_n10_teacher_learns_commands.sh run &
-source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, run_queue
+source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, run_queue
 C=outputs/teacher_learns/claims G=outputs/teacher_learns/games
 mkdir -p $C $G
-game() {  # name eval_seed preset ckpt seed extra...
-  local out=$G/$1
-  [ -f $out/summary.json ] && return
-  rm -rf $out
-  .venv/bin/magic-finetune --policy.path=$4 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
-    --num_demos=10 --eval_episodes=30 --rerun=off --progress=false --env_steps=10000 --eval_freq=2500 \
-    --eval_seed=$2 --preset=$3 --seed=$5 --critic_gradient_parts=translation_gripper "${@:6}" \
-    --output_dir=$out > outputs/logs/teacher_learns_$1.log 2>&1
-}
+GAME_STEPS=10000 GAME_TAG=teacher_learns  # game() of the lib
 W4="--teacher_direction_weight=4" JOIN="--successes_join_demos=frames"
 job() {
   case $1 in
