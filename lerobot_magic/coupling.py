@@ -7,6 +7,9 @@ Every coupling is a pure function of per-sample tensors, so it can be tested on 
                            then give beta 0.052 on average, not 0.156)
   threshold (A5)           beta = 1[R_T > threshold]
   advantage (A6)           beta = sigmoid((Q_task(s, g + eps v_T/|v_T|) - Q_task(s, g)) / temperature)
+  outcome                  beta = P(p_steered > p_plain): the game's per-episode A/B (`OutcomeTrial`) of acting with
+                           the subgoal stepped along v_T against acting without; the same beta for every row, and
+                           no critic read at all (beta_0 until the game has measured an episode)
   fixed                    beta = beta_fixed
   none (A1)                beta = 0
 During warm-up (the first N_warm Learner updates) every coupling returns beta_0: the critic is not yet
@@ -15,7 +18,8 @@ informative enough to reject the Teacher.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from typing import Callable
 
 import torch
@@ -31,6 +35,7 @@ class CouplingInputs:
     teacher_reward: Tensor | None = None  # (B,) R_T(s, tau)
     q_task: Callable[[Tensor], Tensor] | None = None  # g -> Q_task(s, g) (B,), for the advantage coupling
     subgoal: Tensor | None = None  # (B, 10) g
+    outcome_beta: float | None = None  # the game's OutcomeTrial.beta() (None: no episode measured yet)
 
 
 def _need(x, name: str, coupling: str):
@@ -59,6 +64,11 @@ def advantage(inputs: CouplingInputs, step_size: float = 0.1, temperature: float
     return torch.sigmoid((q(g + step) - q(g)) / temperature)
 
 
+def outcome(inputs: CouplingInputs, beta_0: float = 0.5, **_) -> Tensor:
+    beta = beta_0 if inputs.outcome_beta is None else inputs.outcome_beta
+    return fixed(inputs, beta_fixed=beta)
+
+
 def fixed(inputs: CouplingInputs, beta_fixed: float = 1.0, **_) -> Tensor:
     like = next(x for x in (inputs.teacher_reward, inputs.grad_q_task, inputs.subgoal) if x is not None)
     return torch.full((like.shape[0],), beta_fixed, dtype=like.dtype, device=like.device)
@@ -72,6 +82,7 @@ COUPLINGS: dict[str, Callable[..., Tensor]] = {
     "agreement": agreement,
     "threshold": threshold,
     "advantage": advantage,
+    "outcome": outcome,
     "fixed": fixed,
     "none": none,
 }
@@ -84,4 +95,50 @@ def coupling_beta(kind: str, inputs: CouplingInputs, step: int, warmup_steps: in
         raise ValueError(f"unknown coupling {kind!r}; choose one of {sorted(COUPLINGS)}")
     if step < warmup_steps and kind != "none":
         return fixed(inputs, beta_fixed=beta_0).detach()
-    return COUPLINGS[kind](inputs, **params).detach()
+    return COUPLINGS[kind](inputs, beta_0=beta_0, **params).detach()
+
+
+def probability_greater(successes_a: int, episodes_a: int, successes_b: int, episodes_b: int,
+                        grid: int = 4000) -> float:
+    """P(p_a > p_b) for success rates with uniform priors, i.e. p ~ Beta(1 + successes, 1 + failures):
+    the integral of pdf_a(x) CDF_b(x) dx, by the midpoint rule on `grid` cells (deterministic, 1e-4 exact)."""
+    for s, n, name in ((successes_a, episodes_a, "a"), (successes_b, episodes_b, "b")):
+        if not 0 <= s <= n:
+            raise ValueError(f"arm {name}: successes must lie in [0, episodes]; got {s} of {n}")
+    x = (torch.arange(grid, dtype=torch.float64) + 0.5) / grid
+
+    def pdf(s: int, n: int) -> Tensor:
+        a, b = 1 + s, 1 + n - s
+        log_norm = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b)
+        return torch.exp(log_norm + (a - 1) * torch.log(x) + (b - 1) * torch.log1p(-x)) / grid
+
+    pdf_a, pdf_b = pdf(successes_a, episodes_a), pdf(successes_b, episodes_b)
+    cdf_b = torch.cumsum(pdf_b, 0) - pdf_b / 2  # the CDF at each cell's midpoint
+    return float((pdf_a * cdf_b).sum().clamp(0.0, 1.0))
+
+
+@dataclass
+class OutcomeTrial:
+    """The outcome coupling's evidence: a per-episode A/B of following the Teacher. Episodes alternate, per
+    sub-env, between acting with the subgoal stepped along the Teacher's pulled-back direction ("steered") and
+    acting as the Learner would ("plain"); beta is the posterior probability that the steered episodes succeed
+    more often. Unlike Eq. 2 it reads no critic: it asks the environment whether the Teacher's direction helps."""
+
+    successes: list[int] = field(default_factory=lambda: [0, 0])  # [plain, steered]
+    episodes: list[int] = field(default_factory=lambda: [0, 0])
+
+    def record(self, steered: bool, success: bool) -> None:
+        self.episodes[int(steered)] += 1
+        self.successes[int(steered)] += int(success)
+
+    def beta(self) -> float | None:
+        """P(p_steered > p_plain); None before either arm has finished an episode (the coupling then uses beta_0)."""
+        if min(self.episodes) == 0:
+            return None
+        return probability_greater(self.successes[1], self.episodes[1], self.successes[0], self.episodes[0])
+
+    def state_dict(self) -> dict:
+        return {"successes": list(self.successes), "episodes": list(self.episodes)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.successes, self.episodes = list(state["successes"]), list(state["episodes"])

@@ -54,3 +54,39 @@ def test_missing_inputs_and_unknown_coupling_are_named():
         _beta("agreement", teacher_reward=torch.zeros(2))
     with pytest.raises(ValueError, match="unknown coupling 'magic'"):
         _beta("magic", teacher_reward=torch.zeros(2))
+
+
+def test_probability_greater_is_the_beta_posteriors_comparison():
+    from lerobot_magic.coupling import probability_greater
+
+    assert probability_greater(5, 10, 5, 10) == pytest.approx(0.5, abs=1e-4)  # equal evidence
+    assert probability_greater(0, 0, 0, 0) == pytest.approx(0.5, abs=1e-4)  # two uniform priors
+    # P(a > b) + P(b > a) = 1, and more successes on a side make it likelier
+    assert probability_greater(9, 12, 4, 12) + probability_greater(4, 12, 9, 12) == pytest.approx(1.0, abs=1e-4)
+    assert probability_greater(9, 12, 4, 12) > 0.95 > 0.05 > probability_greater(2, 12, 8, 12)
+    # against sampling the two posteriors
+    torch.manual_seed(0)
+    a = torch.distributions.Beta(torch.tensor(1.0 + 7), torch.tensor(1.0 + 13)).sample((200_000,))
+    b = torch.distributions.Beta(torch.tensor(1.0 + 4), torch.tensor(1.0 + 16)).sample((200_000,))
+    assert probability_greater(7, 20, 4, 20) == pytest.approx((a > b).double().mean().item(), abs=0.005)
+    with pytest.raises(ValueError, match="arm b: successes must lie in"):
+        probability_greater(1, 2, 3, 2)
+
+
+def test_outcome_coupling_reads_the_trial_and_falls_back_to_beta_0():
+    from lerobot_magic.coupling import OutcomeTrial
+
+    trial = OutcomeTrial()
+    assert trial.beta() is None  # no episode in either arm yet
+    r = torch.zeros(3)
+    torch.testing.assert_close(_beta("outcome", teacher_reward=r, outcome_beta=trial.beta()), torch.full((3,), 0.3))
+    for steered, success in [(False, False), (True, True), (False, False), (True, True), (False, True), (True, True)]:
+        trial.record(steered, success)
+    assert trial.episodes == [3, 3] and trial.successes == [1, 3]
+    beta = trial.beta()
+    assert 0.85 < beta < 1.0
+    torch.testing.assert_close(_beta("outcome", teacher_reward=r, outcome_beta=beta), torch.full((3,), beta))
+    assert _beta("outcome", step=0, teacher_reward=r, outcome_beta=beta)[0].item() == pytest.approx(0.3)  # warm-up
+    copy = OutcomeTrial()
+    copy.load_state_dict(trial.state_dict())
+    assert copy.beta() == beta

@@ -29,7 +29,8 @@ def metric_rows(out: Path) -> list[dict]:
     return [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
 
 
-@pytest.mark.parametrize("preset", ["A0", "A1", "A2", "A3", "A4", "A5", "A6", "A7", "A9", "A10", "A0_dir", "A4_dir_beta1"])
+@pytest.mark.parametrize("preset", ["A0", "A1", "A2", "A3", "A4", "A5", "A6", "A7", "A9", "A10", "A0_dir", "A4_dir_beta1",
+                                    "A0_dir_outcome"])
 def test_every_preset_plays_and_logs(tmp_path, preset):
     game = Game(tiny_game(tmp_path, preset=preset))
     demo_rows = len(game.expert_buffer)
@@ -82,6 +83,17 @@ def test_every_preset_plays_and_logs(tmp_path, preset):
     if preset == "A4_dir_beta1":
         assert policy.config.coupling == "fixed" and all(r["brain/direction_beta_mean"] == 1.0 for r in steered)
         assert all(r["coupling/beta_mean"] == 1.0 for r in after_warmup)
+    if preset == "A0_dir_outcome":  # beta is the A/B's posterior probability, the same for every row
+        from lerobot_magic.coupling import probability_greater
+
+        trial = summary["outcome_trial"]
+        assert policy.config.coupling == "outcome" and sum(trial["episodes"]) == summary["episodes"]
+        assert min(trial["episodes"]) >= 1  # episodes alternate between the arms
+        (plain_s, steered_s), (plain_n, steered_n) = trial["successes"], trial["episodes"]
+        assert trial["beta"] == probability_greater(steered_s, steered_n, plain_s, plain_n)
+        measured = [r for r in after_warmup if r["coupling/outcome_beta"] is not None]
+        assert measured and all(r["coupling/beta_mean"] == pytest.approx(r["coupling/outcome_beta"]) for r in measured)
+        assert all(r["coupling/beta_std"] == 0.0 for r in measured)
     if preset == "A5":
         assert all(abs(b * 16 - round(b * 16)) < 1e-6 for b in (r["coupling/beta_mean"] for r in after_warmup))
     if preset == "A6":
@@ -97,6 +109,40 @@ def test_every_preset_plays_and_logs(tmp_path, preset):
         assert summary["queries"]["novel"] + summary["queries"]["risky"] == takeovers
     if preset not in ("A9", "A10"):
         assert added == 0 and summary["queries"]["used"] == 0
+
+
+def test_outcome_coupling_steers_every_other_episode_along_the_teachers_direction(tmp_path):
+    from lerobot_magic.envs.maniskill import OBS_TCP_POSE
+    from lerobot_magic.game.loop import to_tensor_obs
+    from lerobot_magic.learner.objective import teacher_pullback
+
+    game = Game(tiny_game(tmp_path, preset="A0_dir_outcome", outcome_step=0.03))
+    players, policy = game.players, game.policy
+    try:
+        game.env.reset()
+        batch = players.policy_obs(to_tensor_obs({k: game.env.obs[k] for k in game.obs_keys}), "")
+        with torch.no_grad():
+            s = policy.encode(batch)
+            g = policy.choose_subgoal(s)
+        torch.manual_seed(0)
+        moved = players.steer_subgoal(batch, s, g)
+        torch.manual_seed(0)  # the same Muscle noise: the same pulled-back direction
+        v_t, _ = teacher_pullback(policy, s, g, batch[OBS_TCP_POSE], policy.teacher_obs_of(batch), players.signal, None)
+    finally:
+        game.env.close()
+    step = (moved - g)[:, :3] * policy.config.position_scale  # metres
+    torch.testing.assert_close(step.norm(dim=-1), torch.full((len(g),), 0.03))
+    torch.testing.assert_close(torch.nn.functional.cosine_similarity(step, v_t[:, :3]), torch.ones(len(g)))
+    assert torch.equal(moved[:, 3:], g[:, 3:])  # rotation and gripper as the Learner chose them
+    # The A/B's bookkeeping, two sub-envs: they start on alternate arms, and each finished episode is evidence.
+    assert players.steered_episodes(2).tolist() == [False, True]
+    players.follow_trial(success=np.array([True, False]), done=np.array([False, False]))
+    assert players.trial.episodes == [0, 0] and policy.outcome_beta is None
+    players.follow_trial(success=np.array([False, False]), done=np.array([True, True]))  # sub-env 0 had succeeded
+    assert players.trial.episodes == [1, 1] and players.trial.successes == [1, 0]
+    assert players.steered_episodes(2).tolist() == [True, False] and policy.outcome_beta < 0.5
+    with pytest.raises(ValueError, match="outcome_step"):
+        tiny_game(tmp_path, preset="A0_dir_outcome", outcome_step=0.0).validate()
 
 
 def hold_segment(obs: dict) -> np.ndarray:

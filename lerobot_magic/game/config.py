@@ -101,6 +101,10 @@ class GameConfig:
     # in the online episodes (never in evaluation), and the row stores the subgoal that ran. Without it every online
     # row holds one subgoal per state, close to the policy's, and grad_g Q_task is not constrained by data (DESIGN.md).
     explore_noise: float = 0.0
+    # The outcome coupling's A/B (policy coupling "outcome", DESIGN.md "An outcome coupling"): every other episode of a
+    # sub-env acts with the subgoal's position moved this far (metres) along the translation of the Teacher's direction
+    # pulled back at it; beta = P(those episodes succeed more often than the others). Evaluation never steers.
+    outcome_step: float = 0.02
     distill_weight: float = 10.0  # fql actor: pull of the one-step policy towards the flow Brain (FQL's alpha)
     actor_q: str = "mean"  # fql actor: climb the twin heads' "mean" (FQL's default) or their "min" (pessimistic)
     # fql actor: weight of the Teacher's direction v_T (pulled back to the subgoal, gated by beta_t) in the one-step
@@ -231,6 +235,9 @@ class GameConfig:
         if self.explore_noise < 0:
             raise ValueError(f"--explore_noise (metres: the std of the acting subgoal's translation noise) must be "
                              f">= 0; got {self.explore_noise}")
+        if self.outcome_step <= 0:
+            raise ValueError(f"--outcome_step (metres along the Teacher's direction in the steered episodes) must be "
+                             f"> 0; got {self.outcome_step}")
         if self.alpha <= 0:
             raise ValueError(f"--alpha (entropy temperature) must be > 0 (Proposition 1); got {self.alpha}")
         if self.teacher_steps < 1 and self.teacher == "learned":

@@ -250,6 +250,7 @@ class Game:
         steps = c.horizon if takeover.any() else c.n_action_steps
         result = env.run_segment(decision.actions, takeover, max_steps=min(steps, max(1, -(-remaining // n))))
         check_finite("reward", result.rewards, f" at env step {self.state['env_step']}")
+        self.players.follow_trial(result.success.any(1), result.done)  # the outcome coupling's A/B (else a no-op)
         next_obs = to_tensor_obs({k: result.next_obs[k] for k in self.obs_keys})
         took_over = torch.from_numpy(result.took_over)
         # A row stores the segment that was chosen: the Learner's whole plan, or what the expert executed.
@@ -416,6 +417,11 @@ class Game:
                     "queries/labels": self.counter.labels, "episodes": self.state["episodes"],
                     "train_success_rate": self.state["episode_successes"] / max(self.state["episodes"], 1),
                     "expert_buffer": len(self.expert_buffer), "online_buffer": len(self.online)})
+        if self.players.trial is not None:
+            trial = self.players.trial
+            row.update({"coupling/outcome_beta": self.policy.outcome_beta, "trial/plain_episodes": trial.episodes[0],
+                        "trial/plain_successes": trial.successes[0], "trial/steered_episodes": trial.episodes[1],
+                        "trial/steered_successes": trial.successes[1]})
         self.metrics.log(row)
         return row
 
@@ -439,6 +445,9 @@ class Game:
             "eval_episodes": self.cfg.eval_episodes, "evals": evals,
             "beta": {"mean": float(np.mean(betas)) if betas else None, "std": float(np.std(betas)) if betas else None,
                      "last": betas[-1] if betas else None},
+            # The outcome coupling's A/B: episodes and successes of the [plain, steered] arms, and the beta they give.
+            "outcome_trial": None if self.players.trial is None else {
+                **self.players.trial.state_dict(), "beta": self.policy.outcome_beta},
             "queries": asdict(self.counter), "success_rows_joined": self.state.get("success_rows_joined", 0),
             "human_takeovers": self.state.get("human_takeovers", 0),
             "checkpoint": str(final), "wall_s": round(self.state["elapsed_s"], 2),

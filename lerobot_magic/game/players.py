@@ -12,6 +12,8 @@ Learner update (slow, alpha^L_n), on a batch mixed from D_E and the online buffe
 Teacher update (fast, alpha^T_n, N_T per Learner update), on D_E: InfoNCE over the K structured
 negatives (optionally plus the Learner's own segment at the same state, `learner_negatives`), and
 the FM head; spectral norm and R_T clipping live in the Teacher itself.
+Under the outcome coupling the acting also runs its A/B: every other episode of a sub-env steps its subgoals
+along the Teacher's pulled-back direction, and beta follows which episodes succeed more often (coupling.py).
 """
 
 from __future__ import annotations
@@ -22,11 +24,12 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from lerobot_magic.coupling import OutcomeTrial
 from lerobot_magic.envs.maniskill import OBS_IMAGES_PREFIX, OBS_TCP_POSE
 from lerobot_magic.game.config import GameConfig
 from lerobot_magic.game.schedules import RobbinsMonro, check_two_timescales
 from lerobot_magic.learner.objective import (LearnerObjective, SegmentBatch, coupling_weights, learner_loss,
-                                             task_critic_loss, teacher_loss)
+                                             task_critic_loss, teacher_loss, teacher_pullback)
 from lerobot_magic.segments import actions_to_segment
 from lerobot_magic.teacher.signal import teacher_signal
 
@@ -106,6 +109,16 @@ class Players:
         self.teacher_sched = self.teacher_schedule.scheduler(self.teacher_opt)
         self.updates = 0  # Learner updates of this game (drives the warm-up and the schedules)
         self.task_critic_updates = 0  # extra Q_task-only updates (cfg.task_critic_updates per decision)
+        # The outcome coupling's A/B: its evidence, and per sub-env the episodes begun and whether the current one
+        # has succeeded yet (sized at the first decision).
+        self.trial = None
+        if policy.config.coupling == "outcome":
+            if cfg.teacher != "learned":
+                raise ValueError(f"the outcome coupling steers episodes along the learned Teacher's direction; got "
+                                 f"--teacher={cfg.teacher!r}")
+            self.trial = OutcomeTrial()
+        self.episodes_begun: np.ndarray | None = None
+        self.episode_succeeded: np.ndarray | None = None
 
     # ------------------------------------------------------------------ observations
     def policy_obs(self, rows: dict[str, Tensor], prefix: str = "obs/") -> dict[str, Tensor]:
@@ -134,9 +147,43 @@ class Players:
             noise = torch.randn_like(g[..., :3]) * (self.cfg.explore_noise / p.config.position_scale)
             g = torch.cat([g[..., :3] + noise, g[..., 3:]], -1)
         tcp = batch[OBS_TCP_POSE]
+        if self.trial is not None:
+            steered = torch.from_numpy(self.steered_episodes(g.shape[0])).to(g.device)
+            if steered.any():
+                g = torch.where(steered[:, None], self.steer_subgoal(batch, s, g), g)
         tau = p.muscle.sample(s, g, tcp)
         actions = self.executable(tau, tcp)
         return Decision(subgoal=g, tau=tau, actions=actions.cpu().numpy(), features=s, batch=batch)
+
+    def steer_subgoal(self, batch: dict[str, Tensor], s: Tensor, g: Tensor) -> Tensor:
+        """g with its position moved `outcome_step` metres along the translation of the Teacher's direction
+        pulled back at (s, g) (the rest of g unchanged): what following the Teacher at this state means."""
+        p = self.policy
+        v_t, _ = teacher_pullback(p, s, g, batch[OBS_TCP_POSE], p.teacher_obs_of(batch), self.signal, None)
+        v = v_t[..., :3]
+        step = v / v.norm(dim=-1, keepdim=True).clamp_min(1e-8) * (self.cfg.outcome_step / p.config.position_scale)
+        return torch.cat([g[..., :3] + step, g[..., 3:]], -1)
+
+    def steered_episodes(self, num_envs: int) -> np.ndarray:
+        """Per sub-env, whether its current episode is in the steered arm: episodes alternate, sub-envs start
+        on alternate arms, so the arms get the same number of episodes and the same stretches of the game."""
+        if self.episodes_begun is None:
+            self.episodes_begun = np.zeros(num_envs, dtype=np.int64)
+            self.episode_succeeded = np.zeros(num_envs, dtype=bool)
+        return (self.episodes_begun + np.arange(num_envs)) % 2 == 1
+
+    def follow_trial(self, success: np.ndarray, done: np.ndarray) -> None:
+        """After a segment: `success` (N,) whether it reached success at any step, `done` (N,) whether its episode
+        ended. A finished episode is the trial's evidence for its arm; beta moves with it."""
+        if self.trial is None or self.episodes_begun is None:
+            return
+        self.episode_succeeded |= success
+        arms = self.steered_episodes(len(done))
+        for i in np.flatnonzero(done):
+            self.trial.record(bool(arms[i]), bool(self.episode_succeeded[i]))
+            self.episodes_begun[i] += 1
+            self.episode_succeeded[i] = False
+        self.policy.outcome_beta = self.trial.beta()
 
     def assess(self, decision: Decision, tau_executed: Tensor, tau_expert: Tensor | None) -> dict[str, Tensor]:
         """beta_t, R_T, Q_task, Q_shaped at the decision (what rerun shows), per sub-env."""
@@ -237,7 +284,11 @@ class Players:
         return {"learner_opt": self.learner_opt.state_dict(), "teacher_opt": self.teacher_opt.state_dict(),
                 "learner_sched": self.learner_sched.state_dict(), "teacher_sched": self.teacher_sched.state_dict(),
                 "task_critic_opt": self.task_critic_opt.state_dict(), "updates": self.updates,
-                "task_critic_updates": self.task_critic_updates}
+                "task_critic_updates": self.task_critic_updates,
+                # The episode in progress is not resumed (the env resets), but the arms keep alternating.
+                "trial": None if self.trial is None else {**self.trial.state_dict(),
+                                                          "episodes_begun": None if self.episodes_begun is None
+                                                          else self.episodes_begun.tolist()}}
 
     def load_state_dict(self, state: dict) -> None:
         self.learner_opt.load_state_dict(state["learner_opt"])
@@ -248,3 +299,10 @@ class Players:
         if "task_critic_opt" in state:  # checkpoints from before the extra Q_task updates lack it
             self.task_critic_opt.load_state_dict(state["task_critic_opt"])
             self.task_critic_updates = state["task_critic_updates"]
+        if self.trial is not None and state.get("trial") is not None:
+            self.trial.load_state_dict(state["trial"])
+            begun = state["trial"]["episodes_begun"]
+            if begun is not None:
+                self.episodes_begun = np.asarray(begun, dtype=np.int64)
+                self.episode_succeeded = np.zeros(len(self.episodes_begun), dtype=bool)
+            self.policy.outcome_beta = self.trial.beta()

@@ -55,6 +55,10 @@ PRESETS: dict[str, Preset] = {
                      {**MAGIC_POLICY, "coupling": "advantage"}, {**MAGIC_GAME, **DIRECTION}),
     "A4_dir_beta1": Preset("the oracle Teacher's direction in the actor, beta = 1 everywhere", TRUSTED_POLICY,
                            {**MAGIC_GAME, **DIRECTION, "teacher": "oracle"}),
+    # Beyond the paper's list (DESIGN.md "An outcome coupling"): beta from a per-episode A/B of acting along the Teacher's
+    # direction against acting without, reading no critic.
+    "A0_dir_outcome": Preset("A0_dir with the outcome coupling: do episodes stepped along v_T succeed more often?",
+                             {**MAGIC_POLICY, "coupling": "outcome"}, {**MAGIC_GAME, **DIRECTION}),
 }
 
 

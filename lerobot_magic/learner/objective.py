@@ -180,7 +180,7 @@ def coupling_beta_at(policy, s: Tensor, g: Tensor, v_t: Tensor | None, r_teacher
     """beta_t per row at (s, g) by the configured coupling; `v_t` is the pulled-back Teacher direction
     (None during the warm-up or for couplings that do not read it)."""
     c = policy.config
-    inputs = CouplingInputs(teacher_reward=r_teacher, subgoal=g)
+    inputs = CouplingInputs(teacher_reward=r_teacher, subgoal=g, outcome_beta=policy.outcome_beta)
     if v_t is not None:
         grad_q = policy.critic.task_value_gradient(s, g)
         if c.coupling == "agreement":  # the cosine of real motions: both covectors in the tangent chart's parts

@@ -60,6 +60,9 @@ class MagicPolicy(PreTrainedPolicy):
         )
         # Learner updates so far: drives the coupling's warm-up and is saved with the weights.
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
+        # The outcome coupling's beta, measured by the game's A/B of episodes (coupling.OutcomeTrial); None where no
+        # episode has been measured (offline), which that coupling reads as beta_0.
+        self.outcome_beta: float | None = None
         self.reset()
 
     # ------------------------------------------------------------------ LeRobot contract

@@ -1,0 +1,58 @@
+#!/bin/bash
+# issue 10, 2026-12-21 (third session): an outcome coupling. Under the agreement coupling grad_g Q_task is noise on
+# the Learner's states, so beta_t passes almost none of a good Teacher (200-demo Teacher: A0_dir 42 % against 58 %
+# with beta = 1) and almost none of a bad one (adversarial: 41 % against 21 % with beta = 1;
+# pickcube_n10_bad_teacher_commands.sh). `--coupling=outcome` does not read Q_task: half of the game's episodes
+# act with the subgoal stepped along the Teacher's pulled-back direction, and beta is the posterior probability
+# that those episodes succeed more often than the others (DESIGN.md "An outcome coupling").
+# Checkpoints as pickcube_n10_bad_teacher_commands.sh: each training seed's clean translation-invariant 10-demo
+# Learner with a frozen Teacher transplanted from the same flags and seed trained on 50 adversarial or 200 clean demos.
+#   tune:   seed 0, tuning seeds 1 000 000...
+#   report: seeds 0-2, report seeds 3 000 000..., beside that file's A1 / A0_dir / A0_dir_beta1 games
+# Two lanes share one queue, from the repository root (copy the file first if you will edit it while it runs):
+#   bash docs/results/pickcube_n10_outcome_commands.sh prep & bash docs/results/pickcube_n10_outcome_commands.sh prep &
+source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, run_queue
+C=outputs/outcome/claims G=outputs/outcome/games
+mkdir -p $C $G
+probe() {  # name ckpt step_m: the A/B alone, without learning (no update ever starts): the arms' success rates
+  local out=$G/$1
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  .venv/bin/magic-finetune --policy.path=$2 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+    --num_demos=10 --eval_episodes=1 --eval_freq=0 --rerun=off --progress=false --env_steps=3000 \
+    --learning_starts=100000000 --preset=A0_dir_outcome --seed=0 --critic_gradient_parts=translation_gripper \
+    --teacher_lr=0 --outcome_step=$3 --output_dir=$out > outputs/logs/outcome_$1.log 2>&1
+}
+job() {
+  case $1 in
+    probe_own_*) probe $1 $(L 0) ${1#probe_own_} ;;
+    probe_t200_*) probe $1 $O/ckpt_t200_s0 ${1#probe_t200_} ;;
+    probe_adv_*) probe $1 $O/ckpt_adv_s0 ${1#probe_adv_} ;;
+    c10) collect pickcube_10 10 ;;
+    c200) collect pickcube_200 200 ;;
+    cadv50) collect pickcube_adv50 50 --variant=adversarial --hold_steps=0 ;;
+    learner_s*) train $O/$1 $D/pickcube_10 10 ${1#learner_s} ;;
+    teacher_adv_s*) train $O/$1 $D/pickcube_adv50 50 ${1#teacher_adv_s} ;;
+    teacher200_s*) train $O/$1 $D/pickcube_200 200 ${1#teacher200_s} ;;
+    ckpt_adv_s*) transplant ${1#ckpt_adv_s} $O/teacher_adv_s${1#ckpt_adv_s} adv ;;
+    ckpt_t200_s*) transplant ${1#ckpt_t200_s} $O/teacher200_s${1#ckpt_t200_s} t200 ;;
+  esac
+}
+deps() {
+  case $1 in
+    probe_t200_*) echo ckpt_t200_s0 ;;
+    probe_adv_*) echo ckpt_adv_s0 ;;
+    learner_s*) echo c10 ;;
+    teacher_adv_s*) echo cadv50 ;;
+    teacher200_s*) echo c200 ;;
+    ckpt_adv_s*) echo learner_s${1#ckpt_adv_s} teacher_adv_s${1#ckpt_adv_s} ;;
+    ckpt_t200_s*) echo learner_s${1#ckpt_t200_s} teacher200_s${1#ckpt_t200_s} ;;
+  esac
+}
+if [ "$1" = probe ]; then  # tune the step on seed 0 (the game's own training episodes; no evaluation seeds read)
+  run_queue probe_own_0.02 probe_adv_0.02 probe_t200_0.02 probe_own_0.04 probe_adv_0.04 probe_t200_0.04
+fi
+if [ "$1" = prep ]; then
+  run_queue c10 cadv50 c200 learner_s0 learner_s1 learner_s2 teacher_adv_s0 teacher200_s0 ckpt_adv_s0 ckpt_t200_s0 \
+    teacher_adv_s1 teacher200_s1 teacher_adv_s2 teacher200_s2 ckpt_adv_s1 ckpt_t200_s1 ckpt_adv_s2 ckpt_t200_s2
+fi
