@@ -120,6 +120,8 @@ def runs_row(per_seed: list[dict], description: str) -> dict:
         "curve": curve(per_seed),
         "wall_s": float(np.mean([r["wall_s"] for r in per_seed])),
         "evals": [r["evals"] for r in per_seed],
+        # The outcome coupling's A/B per seed ([plain, steered] episodes and successes, its last beta); None otherwise.
+        "outcome_trials": [r.get("outcome_trial") for r in per_seed],
     }
 
 

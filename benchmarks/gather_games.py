@@ -6,7 +6,8 @@
                  "A1": "outputs/report_teacher200/A1_s{seed}"}'
 
 For runs started by hand (or in several processes) rather than by `benchmarks/game_presets.py`: each label's
-folder pattern (`{seed}` replaced) must hold the run's summary.json. The table rows, curves and plot are
+folder pattern (`{seed}` replaced) must hold the run's summary.json; `--earlier='{<results json>: [<label>, ...]}'`
+adds rows of an earlier results file beside them, marked with its name. The table rows, curves and plot are
 game_presets.py's (`runs_row`, `plot`), with H1's figures for the first label against `--h1_against` when given.
 A label whose runs are not all finished is left out and named. Writes docs/results/<name>.json and .png.
 """
@@ -30,6 +31,9 @@ class GatherConfig:
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
     name: str = "games"
     h1_against: str | None = None  # a label: H1's figures for the first label against this one
+    # Rows of earlier results files to show beside these runs: results file -> its labels (the same checkpoints and
+    # evaluation seeds, run in an earlier session). They are copied as they are, marked with the file they came from.
+    earlier: dict[str, list[str]] = field(default_factory=dict)
     note: str = ""  # what the runs are, stored in the results file
     output_dir: Path = REPO_ROOT / "docs" / "results"
 
@@ -50,6 +54,13 @@ def main() -> None:
         table[label] = {**runs_row(per_seed, per_seed[0]["description"]), "runs": [str(p.parent) for p in paths]}
     if not table:
         raise SystemExit(f"benchmarks/gather_games.py: no label has all its runs; missing {missing}")
+    for results_file, labels in args.earlier.items():
+        rows = json.loads(Path(results_file).read_text())["presets"]
+        unknown = [label for label in labels if label not in rows]
+        if unknown:
+            raise SystemExit(f"benchmarks/gather_games.py: {results_file} has no rows {unknown}; it has {sorted(rows)}")
+        for label in labels:
+            table[f"{label} ({Path(results_file).stem})"] = {**rows[label], "from": results_file}
     result = {"task": first["task"], "env_steps": first["env_steps"], "eval_episodes": first["eval_episodes"],
               "seeds": args.seeds, "note": args.note, "machine": "2 CPU cores, no GPU", "presets": table,
               "missing": missing}

@@ -177,6 +177,20 @@ def test_gather_games_reports_mean_and_std_over_seeds_and_names_unfinished_runs(
     assert result["h1"]["a0_at_or_above_a1_everywhere"] and result["h1"]["a1_gain"] == pytest.approx(0.0)
     assert result["presets"]["a1"]["beta_mean"] is None and result["presets"]["a0"]["beta_mean"] == 0.5
     assert list(result["missing"]) == ["half"] and (tmp_path / "out" / "games.png").exists()
+    # rows of an earlier results file beside new runs, marked with the file; a label it lacks is named
+    earlier = json.dumps({str(tmp_path / "out" / "games.json"): ["a1"]})
+    monkeypatch.setattr(sys, "argv", ["gather_games.py", f"--runs={json.dumps({'a0': str(tmp_path / 'a0_s{seed}')})}",
+                                      "--seeds=[0,1]", "--name=again", f"--earlier={earlier}",
+                                      f"--output_dir={tmp_path / 'out'}"])
+    gather_games.main()
+    again = json.loads((tmp_path / "out" / "again.json").read_text())["presets"]
+    assert list(again) == ["a0", "a1 (games)"] and again["a1 (games)"]["from"].endswith("games.json")
+    assert again["a1 (games)"]["curve"] == result["presets"]["a1"]["curve"]
+    monkeypatch.setattr(sys, "argv", ["gather_games.py", f"--runs={json.dumps({'a0': str(tmp_path / 'a0_s{seed}')})}",
+                                      "--seeds=[0,1]", "--name=again", f"--earlier={json.dumps({str(tmp_path / 'out' / 'games.json'): ['a7']})}",
+                                      f"--output_dir={tmp_path / 'out'}"])
+    with pytest.raises(SystemExit, match=r"has no rows \['a7'\]"):
+        gather_games.main()
 
 
 def test_teacher_on_policy_splits_beta_by_whether_the_teacher_points_right():

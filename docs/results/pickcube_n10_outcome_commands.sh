@@ -8,7 +8,8 @@
 # Checkpoints as pickcube_n10_bad_teacher_commands.sh: each training seed's clean translation-invariant 10-demo
 # Learner with a frozen Teacher transplanted from the same flags and seed trained on 50 adversarial or 200 clean demos.
 #   tune:   seed 0, tuning seeds 1 000 000...
-#   report: seeds 0-2, report seeds 3 000 000..., beside that file's A1 / A0_dir / A0_dir_beta1 games
+#   report: seeds 0-2, report seeds 3 000 000..., beside that file's A1 / A0_dir / A0_dir_beta1 games; then the
+#           Learner's own 10-demo Teacher (training, as in A0) and A1 again
 # Two lanes share one queue, from the repository root (copy the file first if you will edit it while it runs):
 #   bash docs/results/pickcube_n10_outcome_commands.sh prep & bash docs/results/pickcube_n10_outcome_commands.sh prep &
 source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, run_queue
@@ -19,12 +20,25 @@ probe() {  # name ckpt step_m: the A/B alone, without learning (no update ever s
   [ -f $out/summary.json ] && return
   rm -rf $out
   .venv/bin/magic-finetune --policy.path=$2 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
-    --num_demos=10 --eval_episodes=1 --eval_freq=0 --rerun=off --progress=false --env_steps=3000 \
+    --num_demos=10 --eval_episodes=1 --eval_freq=0 --rerun=off --progress=false --env_steps=10000 \
     --learning_starts=100000000 --preset=A0_dir_outcome --seed=0 --critic_gradient_parts=translation_gripper \
     --teacher_lr=0 --outcome_step=$3 --output_dir=$out > outputs/logs/outcome_$1.log 2>&1
 }
+bt_game() {  # name preset ckpt seed extra...: pickcube_n10_bad_teacher_commands.sh's run(), into $G
+  local out=$G/$1
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  .venv/bin/magic-finetune --policy.path=$3 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+    --num_demos=10 --env_steps=5000 --eval_freq=2500 --eval_episodes=30 --eval_seed=3000000 --rerun=off --progress=false \
+    --preset=$2 --seed=$4 "${@:5}" --output_dir=$out > outputs/logs/outcome_$1.log 2>&1
+}
+STEP=${OUTCOME_STEP:-0.04}  # metres; chosen by the probe step on seed 0 (DESIGN.md "An outcome coupling")
 job() {
   case $1 in
+    out_t200_s*) bt_game $1 A0_dir_outcome $O/ckpt_t200_s${1#out_t200_s} ${1#out_t200_s} --teacher_lr=0 --outcome_step=$STEP ;;
+    out_adv_s*) bt_game $1 A0_dir_outcome $O/ckpt_adv_s${1#out_adv_s} ${1#out_adv_s} --teacher_lr=0 --outcome_step=$STEP ;;
+    A1_s*) bt_game $1 A1 $(L ${1#A1_s}) ${1#A1_s} ;;
+    out_own_s*) bt_game $1 A0_dir_outcome $(L ${1#out_own_s}) ${1#out_own_s} --outcome_step=$STEP ;;
     probe_own_*) probe $1 $(L 0) ${1#probe_own_} ;;
     probe_t200_*) probe $1 $O/ckpt_t200_s0 ${1#probe_t200_} ;;
     probe_adv_*) probe $1 $O/ckpt_adv_s0 ${1#probe_adv_} ;;
@@ -40,6 +54,8 @@ job() {
 }
 deps() {
   case $1 in
+    out_t200_s*) echo ckpt_t200_s${1#out_t200_s} ;;
+    out_adv_s*) echo ckpt_adv_s${1#out_adv_s} ;;
     probe_t200_*) echo ckpt_t200_s0 ;;
     probe_adv_*) echo ckpt_adv_s0 ;;
     learner_s*) echo c10 ;;
@@ -50,7 +66,11 @@ deps() {
   esac
 }
 if [ "$1" = probe ]; then  # tune the step on seed 0 (the game's own training episodes; no evaluation seeds read)
-  run_queue probe_own_0.02 probe_adv_0.02 probe_t200_0.02 probe_own_0.04 probe_adv_0.04 probe_t200_0.04
+  run_queue probe_own_0.02 probe_adv_0.02 probe_t200_0.02 probe_adv_0.04 probe_t200_0.04
+fi
+if [ "$1" = report ]; then  # seeds 0-2 on the report seeds; A1 again beside them (the same checkpoints, rebuilt)
+  run_queue out_t200_s0 out_adv_s0 out_t200_s1 out_adv_s1 out_t200_s2 out_adv_s2 out_own_s0 out_own_s1 out_own_s2 \
+    A1_s0 A1_s1 A1_s2
 fi
 if [ "$1" = prep ]; then
   run_queue c10 cadv50 c200 learner_s0 learner_s1 learner_s2 teacher_adv_s0 teacher200_s0 ckpt_adv_s0 ckpt_t200_s0 \
