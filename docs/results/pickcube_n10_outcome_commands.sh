@@ -12,6 +12,9 @@
 #           Learner's own 10-demo Teacher (training, as in A0) and A1 again
 # Two lanes share one queue, from the repository root (copy the file first if you will edit it while it runs):
 #   bash docs/results/pickcube_n10_outcome_commands.sh prep & bash docs/results/pickcube_n10_outcome_commands.sh prep &
+#   bash docs/results/pickcube_n10_outcome_commands.sh probe & bash docs/results/pickcube_n10_outcome_commands.sh probe &
+#   bash docs/results/pickcube_n10_outcome_commands.sh report & bash docs/results/pickcube_n10_outcome_commands.sh report &
+#   bash docs/results/pickcube_n10_outcome_commands.sh gather
 source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, run_queue
 C=outputs/outcome/claims G=outputs/outcome/games
 mkdir -p $C $G
@@ -66,7 +69,7 @@ deps() {
   esac
 }
 if [ "$1" = probe ]; then  # tune the step on seed 0 (the game's own training episodes; no evaluation seeds read)
-  run_queue probe_own_0.02 probe_adv_0.02 probe_t200_0.02 probe_adv_0.04 probe_t200_0.04
+  run_queue probe_own_0.02 probe_adv_0.02 probe_t200_0.02 probe_adv_0.04 probe_t200_0.04 probe_own_0.04
 fi
 if [ "$1" = report ]; then  # seeds 0-2 on the report seeds; A1 again beside them (the same checkpoints, rebuilt)
   run_queue out_t200_s0 out_adv_s0 out_t200_s1 out_adv_s1 out_t200_s2 out_adv_s2 out_own_s0 out_own_s1 out_own_s2 \
@@ -75,4 +78,27 @@ fi
 if [ "$1" = prep ]; then
   run_queue c10 cadv50 c200 learner_s0 learner_s1 learner_s2 teacher_adv_s0 teacher200_s0 ckpt_adv_s0 ckpt_t200_s0 \
     teacher_adv_s1 teacher200_s1 teacher_adv_s2 teacher200_s2 ckpt_adv_s1 ckpt_t200_s1 ckpt_adv_s2 ckpt_t200_s2
+fi
+if [ "$1" = gather ]; then  # the report games beside the bad-Teacher file's rows (same checkpoints, seeds, settings)
+  .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_outcome --h1_against=A1 \
+    --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10, --outcome_step=$STEP; the checkpoints of pickcube_n10_bad_teacher_commands.sh rebuilt (success before the game identical per seed); Teachers frozen (--teacher_lr=0) except the Learner's own; commands in docs/results/pickcube_n10_outcome_commands.sh." \
+    --runs="{\"A0_dir_outcome, 200-demo clean Teacher\": \"$G/out_t200_s{seed}\",
+      \"A0_dir_outcome, adversarial Teacher\": \"$G/out_adv_s{seed}\",
+      \"A0_dir_outcome, own 10-demo Teacher\": \"$G/out_own_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}" \
+    --earlier='{"docs/results/pickcube_n10_bad_teacher.json": ["A1", "A0_dir, 200-demo clean Teacher",
+      "A0_dir_beta1, 200-demo clean Teacher", "A0_dir, adversarial Teacher", "A0_dir_beta1, adversarial Teacher"]}'
+  .venv/bin/python - <<'PY'  # the probes: each arm's success over 10 000 env steps of play, no learning
+import json, pathlib
+probes = {p.name: json.loads((p / "summary.json").read_text())["outcome_trial"]
+          for p in sorted(pathlib.Path("outputs/outcome/games").glob("probe_*")) if (p / "summary.json").exists()}
+out = {"what": "seed 0 checkpoints, the game's own training episodes (seed 0), 10 000 env steps, no Learner update "
+               "(--learning_starts=1e8), arms [plain, steered]; steered = subgoals moved <step> m along the Teacher's "
+               "pulled-back direction; own = the Learner's 10-demo Teacher, t200 / adv = transplanted 200-demo clean / "
+               "50-demo adversarial Teachers", "command": "docs/results/pickcube_n10_outcome_commands.sh probe",
+       "probes": {k: {**v, "plain_success": v["successes"][0] / v["episodes"][0],
+                      "steered_success": v["successes"][1] / v["episodes"][1]} for k, v in probes.items()}}
+pathlib.Path("docs/results/pickcube_n10_outcome_probes.json").write_text(json.dumps(out, indent=2))
+for k, v in out["probes"].items():
+    print(f"{k}: plain {v['plain_success']:.0%} steered {v['steered_success']:.0%} beta {v['beta']:.2f}")
+PY
 fi
