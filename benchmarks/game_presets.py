@@ -155,8 +155,9 @@ def plot(table: dict, args, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (bars, curves) = plt.subplots(1, 2, figsize=(14, 5))
     names = list(table)
+    long_names = max(len(n) for n in names) > 12  # descriptive labels (gather_games.py) would overlap flat
+    fig, (bars, curves) = plt.subplots(1, 2, figsize=(14, 7 if long_names else 5))
     x = np.arange(len(names))
     before = table[names[0]]["success_once_before"]
     bars.bar(x - 0.2, [table[n]["success_once_after"] for n in names], 0.4,
@@ -164,7 +165,6 @@ def plot(table: dict, args, path: Path) -> None:
     bars.bar(x + 0.2, [table[n]["success_at_end_after"] for n in names], 0.4,
              yerr=[table[n]["success_at_end_after_std"] for n in names], label="success_at_end")
     bars.axhline(before, color="k", ls="--", lw=1, label=f"offline checkpoint (success_once {before:.0%})")
-    long_names = max(len(n) for n in names) > 12  # descriptive labels (gather_games.py) would overlap flat
     bars.set_xticks(x, names, rotation=25 if long_names else 0, ha="right" if long_names else "center", fontsize=8)
     bars.set_ylim(0, 1)
     bars.set_title(f"after {args.env_steps} env steps, {args.eval_episodes} unseen seeds, seeds {args.seeds}")
@@ -178,7 +178,10 @@ def plot(table: dict, args, path: Path) -> None:
     curves.set_ylabel("success_once")
     curves.set_ylim(0, 1)
     curves.set_title(f"evaluation during the game (mean +- std over seeds {args.seeds})")
-    curves.legend(fontsize=8, ncol=2)
+    if long_names:  # below the axes, where it hides no curve
+        curves.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=1)
+    else:
+        curves.legend(fontsize=8, ncol=2)
     fig.suptitle(f"MAGIC ablations on {args.task} (sparse reward, CPU)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

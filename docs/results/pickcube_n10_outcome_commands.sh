@@ -9,7 +9,7 @@
 # Learner with a frozen Teacher transplanted from the same flags and seed trained on 50 adversarial or 200 clean demos.
 #   tune:   seed 0, tuning seeds 1 000 000...
 #   report: seeds 0-2, report seeds 3 000 000..., beside that file's A1 / A0_dir / A0_dir_beta1 games; then the
-#           Learner's own 10-demo Teacher (training, as in A0) and A1 again
+#           Learner's own 10-demo Teacher (training, as in A0)
 # Two lanes share one queue, from the repository root (copy the file first if you will edit it while it runs):
 #   bash docs/results/pickcube_n10_outcome_commands.sh prep & bash docs/results/pickcube_n10_outcome_commands.sh prep &
 #   bash docs/results/pickcube_n10_outcome_commands.sh probe & bash docs/results/pickcube_n10_outcome_commands.sh probe &
@@ -40,7 +40,6 @@ job() {
   case $1 in
     out_t200_s*) bt_game $1 A0_dir_outcome $O/ckpt_t200_s${1#out_t200_s} ${1#out_t200_s} --teacher_lr=0 --outcome_step=$STEP ;;
     out_adv_s*) bt_game $1 A0_dir_outcome $O/ckpt_adv_s${1#out_adv_s} ${1#out_adv_s} --teacher_lr=0 --outcome_step=$STEP ;;
-    A1_s*) bt_game $1 A1 $(L ${1#A1_s}) ${1#A1_s} ;;
     out_own_s*) bt_game $1 A0_dir_outcome $(L ${1#out_own_s}) ${1#out_own_s} --outcome_step=$STEP ;;
     probe_own_*) probe $1 $(L 0) ${1#probe_own_} ;;
     probe_t200_*) probe $1 $O/ckpt_t200_s0 ${1#probe_t200_} ;;
@@ -71,20 +70,21 @@ deps() {
 if [ "$1" = probe ]; then  # tune the step on seed 0 (the game's own training episodes; no evaluation seeds read)
   run_queue probe_own_0.02 probe_adv_0.02 probe_t200_0.02 probe_adv_0.04 probe_t200_0.04 probe_own_0.04
 fi
-if [ "$1" = report ]; then  # seeds 0-2 on the report seeds; A1 again beside them (the same checkpoints, rebuilt)
-  run_queue out_t200_s0 out_adv_s0 out_t200_s1 out_adv_s1 out_t200_s2 out_adv_s2 out_own_s0 out_own_s1 out_own_s2 \
-    A1_s0 A1_s1 A1_s2
+if [ "$1" = report ]; then  # seeds 0-2 on the report seeds (A1 and the other couplings: the bad-Teacher file's games
+  # on the same checkpoints, whose success before the game is identical per seed)
+  run_queue out_t200_s0 out_adv_s0 out_t200_s1 out_adv_s1 out_t200_s2 out_adv_s2 out_own_s0 out_own_s1 out_own_s2
 fi
 if [ "$1" = prep ]; then
   run_queue c10 cadv50 c200 learner_s0 learner_s1 learner_s2 teacher_adv_s0 teacher200_s0 ckpt_adv_s0 ckpt_t200_s0 \
     teacher_adv_s1 teacher200_s1 teacher_adv_s2 teacher200_s2 ckpt_adv_s1 ckpt_t200_s1 ckpt_adv_s2 ckpt_t200_s2
 fi
 if [ "$1" = gather ]; then  # the report games beside the bad-Teacher file's rows (same checkpoints, seeds, settings)
-  .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_outcome --h1_against=A1 \
+  .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_outcome \
+    --h1_against="A1 (pickcube_n10_bad_teacher)" \
     --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10, --outcome_step=$STEP; the checkpoints of pickcube_n10_bad_teacher_commands.sh rebuilt (success before the game identical per seed); Teachers frozen (--teacher_lr=0) except the Learner's own; commands in docs/results/pickcube_n10_outcome_commands.sh." \
-    --runs="{\"A0_dir_outcome, 200-demo clean Teacher\": \"$G/out_t200_s{seed}\",
-      \"A0_dir_outcome, adversarial Teacher\": \"$G/out_adv_s{seed}\",
-      \"A0_dir_outcome, own 10-demo Teacher\": \"$G/out_own_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}" \
+    --runs="{\"A0_dir_outcome, own 10-demo Teacher\": \"$G/out_own_s{seed}\",
+      \"A0_dir_outcome, 200-demo clean Teacher\": \"$G/out_t200_s{seed}\",
+      \"A0_dir_outcome, adversarial Teacher\": \"$G/out_adv_s{seed}\"}" \
     --earlier='{"docs/results/pickcube_n10_bad_teacher.json": ["A1", "A0_dir, 200-demo clean Teacher",
       "A0_dir_beta1, 200-demo clean Teacher", "A0_dir, adversarial Teacher", "A0_dir_beta1, adversarial Teacher"]}'
   .venv/bin/python - <<'PY'  # the probes: each arm's success over 10 000 env steps of play, no learning
