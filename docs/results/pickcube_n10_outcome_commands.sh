@@ -35,7 +35,7 @@ bt_game() {  # name preset ckpt seed extra...: pickcube_n10_bad_teacher_commands
     --num_demos=10 --env_steps=5000 --eval_freq=2500 --eval_episodes=30 --eval_seed=3000000 --rerun=off --progress=false \
     --preset=$2 --seed=$4 "${@:5}" --output_dir=$out > outputs/logs/outcome_$1.log 2>&1
 }
-STEP=${OUTCOME_STEP:-0.04}  # metres; chosen by the probe step on seed 0 (DESIGN.md "An outcome coupling")
+STEP=${OUTCOME_STEP:-0.04}  # metres (the game's default since); chosen by the probe step on seed 0 (DESIGN.md "An outcome coupling")
 job() {
   case $1 in
     out_t200_s*) bt_game $1 A0_dir_outcome $O/ckpt_t200_s${1#out_t200_s} ${1#out_t200_s} --teacher_lr=0 --outcome_step=$STEP ;;

@@ -103,8 +103,9 @@ class GameConfig:
     explore_noise: float = 0.0
     # The outcome coupling's A/B (policy coupling "outcome", DESIGN.md "An outcome coupling"): every other episode of a
     # sub-env acts with the subgoal's position moved this far (metres) along the translation of the Teacher's direction
-    # pulled back at it; beta = P(those episodes succeed more often than the others). Evaluation never steers.
-    outcome_step: float = 0.02
+    # pulled back at it; beta = P(those episodes succeed more often than the others). Evaluation never steers. 4 cm told
+    # a 200-demo Teacher from an adversarial one on PickCube where 2 cm did not (seed 0's probe, DESIGN.md).
+    outcome_step: float = 0.04
     distill_weight: float = 10.0  # fql actor: pull of the one-step policy towards the flow Brain (FQL's alpha)
     actor_q: str = "mean"  # fql actor: climb the twin heads' "mean" (FQL's default) or their "min" (pessimistic)
     # fql actor: weight of the Teacher's direction v_T (pulled back to the subgoal, gated by beta_t) in the one-step
