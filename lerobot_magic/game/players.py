@@ -178,6 +178,8 @@ class Players:
         if self.trial is None or self.episodes_begun is None:
             return
         self.episode_succeeded |= success
+        if not done.any():
+            return  # no new evidence: beta stands
         arms = self.steered_episodes(len(done))
         for i in np.flatnonzero(done):
             self.trial.record(bool(arms[i]), bool(self.episode_succeeded[i]))
