@@ -9,7 +9,8 @@ Every coupling is a pure function of per-sample tensors, so it can be tested on 
   advantage (A6)           beta = sigmoid((Q_task(s, g + eps v_T/|v_T|) - Q_task(s, g)) / temperature)
   outcome                  beta = P(p_steered > p_plain): the game's per-episode A/B (`OutcomeTrial`) of acting with
                            the subgoal stepped along v_T against acting without; the same beta for every row, and
-                           no critic read at all (beta_0 until the game has measured an episode)
+                           no critic read at all (beta_0 until the game has measured an episode); sceptical:
+                           beta = max(0, 2 P - 1), zero while the arms are even, so the Teacher earns its trust
   fixed                    beta = beta_fixed
   none (A1)                beta = 0
 During warm-up (the first N_warm Learner updates) every coupling returns beta_0: the critic is not yet
@@ -64,9 +65,11 @@ def advantage(inputs: CouplingInputs, step_size: float = 0.1, temperature: float
     return torch.sigmoid((q(g + step) - q(g)) / temperature)
 
 
-def outcome(inputs: CouplingInputs, beta_0: float = 0.5, **_) -> Tensor:
-    beta = beta_0 if inputs.outcome_beta is None else inputs.outcome_beta
-    return fixed(inputs, beta_fixed=beta)
+def outcome(inputs: CouplingInputs, beta_0: float = 0.5, sceptical: bool = False, **_) -> Tensor:
+    if inputs.outcome_beta is None:
+        return fixed(inputs, beta_fixed=beta_0)
+    p = inputs.outcome_beta  # P(p_steered > p_plain)
+    return fixed(inputs, beta_fixed=max(0.0, 2.0 * p - 1.0) if sceptical else p)
 
 
 def fixed(inputs: CouplingInputs, beta_fixed: float = 1.0, **_) -> Tensor:

@@ -90,3 +90,15 @@ def test_outcome_coupling_reads_the_trial_and_falls_back_to_beta_0():
     copy = OutcomeTrial()
     copy.load_state_dict(trial.state_dict())
     assert copy.beta() == beta
+
+
+def test_sceptical_outcome_coupling_is_zero_until_the_steered_arm_leads():
+    from lerobot_magic.coupling import outcome
+
+    r = torch.zeros(2)
+    sceptical = lambda p: outcome(CouplingInputs(teacher_reward=r, outcome_beta=p), beta_0=0.0, sceptical=True)[0].item()
+    assert sceptical(None) == 0.0  # no episode measured: beta_0
+    assert sceptical(0.5) == 0.0 and sceptical(0.2) == 0.0  # arms even, or the Teacher's arm behind
+    assert sceptical(0.75) == pytest.approx(0.5) and sceptical(1.0) == 1.0  # 2 P - 1 once it leads
+    plain = outcome(CouplingInputs(teacher_reward=r, outcome_beta=0.75), beta_0=0.0)[0].item()
+    assert plain == pytest.approx(0.75)  # the default reads P itself

@@ -65,7 +65,8 @@ def test_presets_name_only_real_fields():
     policy_fields = {f.name for f in dataclasses.fields(MagicConfig)}
     game_fields = {f.name for f in dataclasses.fields(GameConfig)}
     assert list(PRESETS) == ["A0", "A1", "A2", "A3", "A4", "A5", "A6", "A7", "A9", "A10",
-                             "A0_beta1", "A0_dir", "A0_dir_beta1", "A6_dir", "A4_dir_beta1", "A0_dir_outcome"]
+                             "A0_beta1", "A0_dir", "A0_dir_beta1", "A6_dir", "A4_dir_beta1", "A0_dir_outcome",
+                             "A0_dir_outcome_sceptical"]
     for name, preset in PRESETS.items():
         assert set(preset.policy) <= policy_fields, name
         assert set(preset.game) <= game_fields, name
@@ -75,6 +76,9 @@ def test_presets_name_only_real_fields():
         assert PRESETS[name].game == {**PRESETS[base].game, "teacher_direction_weight": 1.0}, name
     assert PRESETS["A0_dir_outcome"].game == PRESETS["A0_dir"].game
     assert PRESETS["A0_dir_outcome"].policy == {**PRESETS["A0"].policy, "coupling": "outcome"}
+    assert PRESETS["A0_dir_outcome_sceptical"].game == PRESETS["A0_dir"].game
+    assert PRESETS["A0_dir_outcome_sceptical"].policy == {**PRESETS["A0_dir_outcome"].policy, "outcome_sceptical": True,
+                                                          "beta_0": 0.0}
     assert PRESETS["A0_dir"].policy == PRESETS["A0"].policy and PRESETS["A6_dir"].policy == PRESETS["A6"].policy
     # a fixed shaped reward: A0 with the coupling replaced by beta = 1, nothing else
     assert PRESETS["A0_beta1"].game == PRESETS["A0"].game

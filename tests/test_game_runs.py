@@ -30,7 +30,7 @@ def metric_rows(out: Path) -> list[dict]:
 
 
 @pytest.mark.parametrize("preset", ["A0", "A1", "A2", "A3", "A4", "A5", "A6", "A7", "A9", "A10", "A0_dir", "A4_dir_beta1",
-                                    "A0_dir_outcome"])
+                                    "A0_dir_outcome", "A0_dir_outcome_sceptical"])
 def test_every_preset_plays_and_logs(tmp_path, preset):
     game = Game(tiny_game(tmp_path, preset=preset))
     demo_rows = len(game.expert_buffer)
@@ -83,7 +83,7 @@ def test_every_preset_plays_and_logs(tmp_path, preset):
     if preset == "A4_dir_beta1":
         assert policy.config.coupling == "fixed" and all(r["brain/direction_beta_mean"] == 1.0 for r in steered)
         assert all(r["coupling/beta_mean"] == 1.0 for r in after_warmup)
-    if preset == "A0_dir_outcome":  # beta is the A/B's posterior probability, the same for every row
+    if preset.startswith("A0_dir_outcome"):  # beta is the A/B's posterior probability, the same for every row
         from lerobot_magic.coupling import probability_greater
 
         trial = summary["outcome_trial"]
@@ -92,8 +92,11 @@ def test_every_preset_plays_and_logs(tmp_path, preset):
         (plain_s, steered_s), (plain_n, steered_n) = trial["successes"], trial["episodes"]
         assert trial["beta"] == probability_greater(steered_s, steered_n, plain_s, plain_n)
         measured = [r for r in after_warmup if r["coupling/outcome_beta"] is not None]
-        assert measured and all(r["coupling/beta_mean"] == pytest.approx(r["coupling/outcome_beta"]) for r in measured)
-        assert all(r["coupling/beta_std"] == 0.0 for r in measured)
+        sceptical = preset.endswith("sceptical")  # then beta = max(0, 2 P - 1): zero until the steered arm leads
+        applied = (lambda p: max(0.0, 2 * p - 1)) if sceptical else (lambda p: p)
+        assert measured and all(r["coupling/beta_mean"] == pytest.approx(applied(r["coupling/outcome_beta"]))
+                                for r in measured)
+        assert all(r["coupling/beta_std"] < 1e-6 for r in measured)  # one beta for every row (float32 std of a constant)
     if preset == "A5":
         assert all(abs(b * 16 - round(b * 16)) < 1e-6 for b in (r["coupling/beta_mean"] for r in after_warmup))
     if preset == "A6":

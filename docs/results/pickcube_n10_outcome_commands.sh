@@ -15,6 +15,8 @@
 #   bash docs/results/pickcube_n10_outcome_commands.sh probe & bash docs/results/pickcube_n10_outcome_commands.sh probe &
 #   bash docs/results/pickcube_n10_outcome_commands.sh report & bash docs/results/pickcube_n10_outcome_commands.sh report &
 #   bash docs/results/pickcube_n10_outcome_commands.sh gather
+# Then (fourth session) the Learner's own Teacher at 2 cm, the step its own probe chose:
+#   bash docs/results/pickcube_n10_outcome_commands.sh own2cm (one lane or two), then gather
 source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, run_queue
 C=outputs/outcome/claims G=outputs/outcome/games
 mkdir -p $C $G
@@ -41,6 +43,7 @@ job() {
     out_t200_s*) bt_game $1 A0_dir_outcome $O/ckpt_t200_s${1#out_t200_s} ${1#out_t200_s} --teacher_lr=0 --outcome_step=$STEP ;;
     out_adv_s*) bt_game $1 A0_dir_outcome $O/ckpt_adv_s${1#out_adv_s} ${1#out_adv_s} --teacher_lr=0 --outcome_step=$STEP ;;
     out_own_s*) bt_game $1 A0_dir_outcome $(L ${1#out_own_s}) ${1#out_own_s} --outcome_step=$STEP ;;
+    own2cm_s*) bt_game $1 A0_dir_outcome $(L ${1#own2cm_s}) ${1#own2cm_s} --outcome_step=0.02 ;;
     probe_own_*) probe $1 $(L 0) ${1#probe_own_} ;;
     probe_t200_*) probe $1 $O/ckpt_t200_s0 ${1#probe_t200_} ;;
     probe_adv_*) probe $1 $O/ckpt_adv_s0 ${1#probe_adv_} ;;
@@ -74,6 +77,9 @@ if [ "$1" = report ]; then  # seeds 0-2 on the report seeds (A1 and the other co
   # on the same checkpoints, whose success before the game is identical per seed)
   run_queue out_t200_s0 out_adv_s0 out_t200_s1 out_adv_s1 out_t200_s2 out_adv_s2 out_own_s0 out_own_s1 out_own_s2
 fi
+if [ "$1" = own2cm ]; then  # the own Teacher at the step its seed-0 probe chose (2 cm: 40 -> 48 %; 4 cm: 35 -> 25 %)
+  run_queue own2cm_s0 own2cm_s1 own2cm_s2
+fi
 if [ "$1" = prep ]; then
   run_queue c10 cadv50 c200 learner_s0 learner_s1 learner_s2 teacher_adv_s0 teacher200_s0 ckpt_adv_s0 ckpt_t200_s0 \
     teacher_adv_s1 teacher200_s1 teacher_adv_s2 teacher200_s2 ckpt_adv_s1 ckpt_t200_s1 ckpt_adv_s2 ckpt_t200_s2
@@ -83,6 +89,7 @@ if [ "$1" = gather ]; then  # the report games beside the bad-Teacher file's row
     --h1_against="A1 (pickcube_n10_bad_teacher)" \
     --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10, --outcome_step=$STEP; the checkpoints of pickcube_n10_bad_teacher_commands.sh rebuilt (success before the game identical per seed); Teachers frozen (--teacher_lr=0) except the Learner's own; commands in docs/results/pickcube_n10_outcome_commands.sh." \
     --runs="{\"A0_dir_outcome, own 10-demo Teacher\": \"$G/out_own_s{seed}\",
+      \"A0_dir_outcome 2 cm, own 10-demo Teacher\": \"$G/own2cm_s{seed}\",
       \"A0_dir_outcome, 200-demo clean Teacher\": \"$G/out_t200_s{seed}\",
       \"A0_dir_outcome, adversarial Teacher\": \"$G/out_adv_s{seed}\"}" \
     --earlier='{"docs/results/pickcube_n10_bad_teacher.json": ["A1", "A0_dir, 200-demo clean Teacher",

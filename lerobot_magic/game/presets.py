@@ -59,6 +59,9 @@ PRESETS: dict[str, Preset] = {
     # direction against acting without, reading no critic.
     "A0_dir_outcome": Preset("A0_dir with the outcome coupling: do episodes stepped along v_T succeed more often?",
                              {**MAGIC_POLICY, "coupling": "outcome"}, {**MAGIC_GAME, **DIRECTION}),
+    "A0_dir_outcome_sceptical": Preset("A0_dir_outcome, the Teacher untrusted (beta 0) until its arm leads the trial",
+                                       {**MAGIC_POLICY, "coupling": "outcome", "outcome_sceptical": True,
+                                        "beta_0": 0.0}, {**MAGIC_GAME, **DIRECTION}),
 }
 
 

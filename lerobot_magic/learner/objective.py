@@ -191,7 +191,7 @@ def coupling_beta_at(policy, s: Tensor, g: Tensor, v_t: Tensor | None, r_teacher
     return coupling_beta(
         c.coupling, inputs, step=step, warmup_steps=c.warmup_steps, beta_0=c.beta_0,
         threshold=c.coupling_threshold, step_size=c.coupling_step_size, temperature=c.coupling_temperature,
-        margin=c.agreement_margin, beta_fixed=c.beta_fixed,
+        margin=c.agreement_margin, beta_fixed=c.beta_fixed, sceptical=c.outcome_sceptical,
     )
 
 

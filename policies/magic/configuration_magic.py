@@ -90,6 +90,9 @@ class MagicConfig(PreTrainedConfig):
     coupling_step_size: float = 0.1  # A6: subgoal step along v_T when measuring the advantage
     coupling_temperature: float = 0.1  # A6: sigmoid temperature of the advantage
     beta_fixed: float = 1.0  # "fixed" coupling value
+    # outcome: beta = max(0, 2 P - 1) instead of P = P(steered episodes succeed more often): zero while the trial's
+    # arms are even, so an untested Teacher does not steer the actor at half weight (pair with beta_0 = 0).
+    outcome_sceptical: bool = False
 
     # --- optimisation (two timescales: the Teacher is the fast player, see DESIGN.md) ---
     optimizer_lr: float = 3e-4  # Learner step size alpha^L
