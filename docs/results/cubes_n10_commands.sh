@@ -1,35 +1,42 @@
 #!/bin/bash
-# issue 10, 2026-12-21 (fourth session): PushCube-v1 and PullCube-v1 from 10 demos, offline and then the game (A0 vs A1).
-# The same recipe as PickCube's 10-demo games (pickcube_n10_lib.sh): 10 clean demos (collection seed 0), the
+# issue 10, 2026-12-21 (fourth session): PushCube-v1 and PullCube-v1 from 10 demos, offline and then the game (A0 vs A1);
+# StackCube-v1 from 100 demos (one seed), the game's gain for A0 and A1.
+# Push / pull: the recipe of PickCube's 10-demo games (pickcube_n10_lib.sh): 10 clean demos (collection seed 0), the
 # translation-invariant representation (--policy.absolute_xy=false, the gripper's two finger columns only), 3000 offline
 # steps per training seed, evaluated on 50 report seeds 3 000 000...; then A0 (the Learner's own Teacher, training) and
-# A1 (no Teacher) for $GAME_STEPS env steps, 30 report episodes every 2500.
+# A1 (no Teacher) for $GAME_STEPS env steps, 30 report episodes every 2500. Stack: 100 demos and the default
+# representation, as docs/results/stackcube_demo_curve.json (84 % there).
 # Two lanes share one queue, from the repository root (copy the file first if you will edit it while it runs):
 #   bash docs/results/cubes_n10_commands.sh run & bash docs/results/cubes_n10_commands.sh run &
+#   bash docs/results/cubes_n10_commands.sh stack
 #   bash docs/results/cubes_n10_commands.sh gather
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue (its O, D, collect, game are PickCube's and unused here)
 C=outputs/cubes_n10/claims G=outputs/cubes_n10/games
 mkdir -p $C $G
-task_of() { case $1 in push*) echo PushCube-v1 ;; pull*) echo PullCube-v1 ;; esac; }
-collect10() {  # t: 10 clean demos
-  [ -d $D/${1}_10/meta ] || .venv/bin/magic-collect --task=$(task_of $1) --num_demos=10 --workers=1 --seed=0 \
-    --output=$D/${1}_10 --repo_id=local/${1}_10 --progress=false > outputs/logs/collect_${1}_10.log 2>&1
+task_of() { case $1 in push*) echo PushCube-v1 ;; pull*) echo PullCube-v1 ;; stack*) echo StackCube-v1 ;; esac; }
+demos_of() { case $1 in stack*) echo 100 ;; *) echo 10 ;; esac; }
+collect10() {  # t: clean demos (collection seed 0)
+  local n=$(demos_of $1)
+  [ -d $D/${1}_$n/meta ] || .venv/bin/magic-collect --task=$(task_of $1) --num_demos=$n --workers=1 --seed=0 \
+    --output=$D/${1}_$n --repo_id=local/${1}_$n --progress=false > outputs/logs/collect_${1}_$n.log 2>&1
 }
 learner() { echo outputs/cubes_n10/learner_$1_s$2; }
 train10() {  # t seed: the offline checkpoint, evaluated on the 50 report seeds
-  local out=$(learner $1 $2)
+  local out=$(learner $1 $2) n=$(demos_of $1) representation=(--policy.absolute_xy=false '--policy.state_columns=[7,8]')
+  [ $1 = stack ] && representation=()  # the default, as stackcube_demo_curve.json
   [ -f $out/summary.json ] && return
   rm -rf $out
-  .venv/bin/magic-train --dataset_root=$D/${1}_10 --num_demos=10 --output_dir=$out --steps=3000 --num_threads=1 \
+  .venv/bin/magic-train --dataset_root=$D/${1}_$n --num_demos=$n --output_dir=$out --steps=3000 --num_threads=1 \
     --seed=$2 --task=$(task_of $1) --eval_episodes=50 --eval_seed=3000000 --progress=false \
-    --policy.absolute_xy=false '--policy.state_columns=[7,8]' > outputs/logs/train_cubes_$1_s$2.log 2>&1
+    "${representation[@]}" > outputs/logs/train_cubes_$1_s$2.log 2>&1
 }
 play() {  # t preset seed
   local out=$G/$1_$2_s$3
   [ -f $out/summary.json ] && return
   rm -rf $out
   .venv/bin/magic-finetune --policy.path=$(learner $1 $3)/checkpoints/last/pretrained_model --env.task=$(task_of $1) \
-    --dataset_root=$D/${1}_10 --dataset_repo_id=local/${1}_10 --num_demos=10 --eval_episodes=30 --rerun=off \
+    --dataset_root=$D/${1}_$(demos_of $1) --dataset_repo_id=local/${1}_$(demos_of $1) --num_demos=$(demos_of $1) \
+    --eval_episodes=30 --rerun=off \
     --progress=false --env_steps=${GAME_STEPS:-5000} --eval_freq=2500 --eval_seed=3000000 --preset=$2 --seed=$3 \
     --critic_gradient_parts=translation_gripper --output_dir=$out > outputs/logs/cubes_$1_$2_s$3.log 2>&1
 }
@@ -50,6 +57,9 @@ if [ "$1" = run ]; then
   run_queue c_push c_pull l_push_0 l_pull_0 l_push_1 l_pull_1 l_push_2 l_pull_2 \
     g_push_A0_0 g_push_A1_0 g_pull_A0_0 g_pull_A1_0 g_push_A0_1 g_push_A1_1 g_pull_A0_1 g_pull_A1_1 \
     g_push_A0_2 g_push_A1_2 g_pull_A0_2 g_pull_A1_2
+fi
+if [ "$1" = stack ]; then  # one training seed
+  run_queue c_stack l_stack_0 g_stack_A0_0 g_stack_A1_0
 fi
 if [ "$1" = gather ]; then
   for t in push pull; do

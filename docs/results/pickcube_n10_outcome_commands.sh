@@ -17,6 +17,8 @@
 #   bash docs/results/pickcube_n10_outcome_commands.sh gather
 # Then (fourth session) the Learner's own Teacher at 2 cm, the step its own probe chose:
 #   bash docs/results/pickcube_n10_outcome_commands.sh own2cm (one lane or two), then gather
+# and the sceptical start (A0_dir_outcome_sceptical) with the frozen 200-demo and adversarial Teachers:
+#   bash docs/results/pickcube_n10_outcome_commands.sh sceptical (one lane or two), then gather
 source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, run_queue
 C=outputs/outcome/claims G=outputs/outcome/games
 mkdir -p $C $G
@@ -43,6 +45,8 @@ job() {
     out_t200_s*) bt_game $1 A0_dir_outcome $O/ckpt_t200_s${1#out_t200_s} ${1#out_t200_s} --teacher_lr=0 --outcome_step=$STEP ;;
     out_adv_s*) bt_game $1 A0_dir_outcome $O/ckpt_adv_s${1#out_adv_s} ${1#out_adv_s} --teacher_lr=0 --outcome_step=$STEP ;;
     out_own_s*) bt_game $1 A0_dir_outcome $(L ${1#out_own_s}) ${1#out_own_s} --outcome_step=$STEP ;;
+    scep_t200_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_t200_s${1#scep_t200_s} ${1#scep_t200_s} --teacher_lr=0 --outcome_step=$STEP ;;
+    scep_adv_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_adv_s${1#scep_adv_s} ${1#scep_adv_s} --teacher_lr=0 --outcome_step=$STEP ;;
     own2cm_s*) bt_game $1 A0_dir_outcome $(L ${1#own2cm_s}) ${1#own2cm_s} --outcome_step=0.02 ;;
     probe_own_*) probe $1 $(L 0) ${1#probe_own_} ;;
     probe_t200_*) probe $1 $O/ckpt_t200_s0 ${1#probe_t200_} ;;
@@ -61,6 +65,8 @@ deps() {
   case $1 in
     out_t200_s*) echo ckpt_t200_s${1#out_t200_s} ;;
     out_adv_s*) echo ckpt_adv_s${1#out_adv_s} ;;
+    scep_t200_s*) echo ckpt_t200_s${1#scep_t200_s} ;;
+    scep_adv_s*) echo ckpt_adv_s${1#scep_adv_s} ;;
     probe_t200_*) echo ckpt_t200_s0 ;;
     probe_adv_*) echo ckpt_adv_s0 ;;
     learner_s*) echo c10 ;;
@@ -80,6 +86,9 @@ fi
 if [ "$1" = own2cm ]; then  # the own Teacher at the step its seed-0 probe chose (2 cm: 40 -> 48 %; 4 cm: 35 -> 25 %)
   run_queue own2cm_s0 own2cm_s1 own2cm_s2
 fi
+if [ "$1" = sceptical ]; then  # beta 0 until the steered arm leads (A0_dir_outcome_sceptical), both Teachers, frozen
+  run_queue scep_adv_s0 scep_t200_s0 scep_adv_s1 scep_t200_s1 scep_adv_s2 scep_t200_s2
+fi
 if [ "$1" = prep ]; then
   run_queue c10 cadv50 c200 learner_s0 learner_s1 learner_s2 teacher_adv_s0 teacher200_s0 ckpt_adv_s0 ckpt_t200_s0 \
     teacher_adv_s1 teacher200_s1 teacher_adv_s2 teacher200_s2 ckpt_adv_s1 ckpt_t200_s1 ckpt_adv_s2 ckpt_t200_s2
@@ -91,7 +100,9 @@ if [ "$1" = gather ]; then  # the report games beside the bad-Teacher file's row
     --runs="{\"A0_dir_outcome, own 10-demo Teacher\": \"$G/out_own_s{seed}\",
       \"A0_dir_outcome 2 cm, own 10-demo Teacher\": \"$G/own2cm_s{seed}\",
       \"A0_dir_outcome, 200-demo clean Teacher\": \"$G/out_t200_s{seed}\",
-      \"A0_dir_outcome, adversarial Teacher\": \"$G/out_adv_s{seed}\"}" \
+      \"A0_dir_outcome, adversarial Teacher\": \"$G/out_adv_s{seed}\",
+      \"A0_dir_outcome_sceptical, 200-demo clean Teacher\": \"$G/scep_t200_s{seed}\",
+      \"A0_dir_outcome_sceptical, adversarial Teacher\": \"$G/scep_adv_s{seed}\"}" \
     --earlier='{"docs/results/pickcube_n10_bad_teacher.json": ["A1", "A0_dir, 200-demo clean Teacher",
       "A0_dir_beta1, 200-demo clean Teacher", "A0_dir, adversarial Teacher", "A0_dir_beta1, adversarial Teacher"]}'
   .venv/bin/python - <<'PY'  # the probes: each arm's success over 10 000 env steps of play, no learning
