@@ -67,4 +67,28 @@ if [ "$1" = gather ]; then
       --note="$(task_of $t), 10 clean demos, translation-invariant checkpoints (3000 steps); report seeds 3 000 000..., 30 episodes, ${GAME_STEPS:-5000} env steps; commands in docs/results/cubes_n10_commands.sh." \
       --runs="{\"A0\": \"$G/${t}_A0_s{seed}\", \"A1\": \"$G/${t}_A1_s{seed}\"}"
   done
+  .venv/bin/python benchmarks/gather_games.py --seeds='[0]' --name=stackcube_n100_game --h1_against=A1 \
+    --note="StackCube-v1, 100 clean demos, the default representation (3000 steps, one training seed); report seeds 3 000 000..., 30 episodes, ${GAME_STEPS:-5000} env steps; commands in docs/results/cubes_n10_commands.sh." \
+    --runs="{\"A0\": \"$G/stack_A0_s{seed}\", \"A1\": \"$G/stack_A1_s{seed}\"}"  .venv/bin/python - <<'PY'  # the offline checkpoints on the 50 report seeds (magic-train's own evaluation)
+import json, pathlib, statistics
+rows = {}
+for t, task in (("push", "PushCube-v1"), ("pull", "PullCube-v1"), ("stack", "StackCube-v1")):
+    runs = sorted(pathlib.Path("outputs/cubes_n10").glob(f"learner_{t}_s*/summary.json"))
+    if not runs:
+        continue
+    got = [json.loads(r.read_text()) for r in runs]
+    rows[task] = {"num_demos": 100 if t == "stack" else 10, "seeds": [int(r.parent.name.rsplit("_s", 1)[1]) for r in runs],
+                  "train_s": [g["train_s"] for g in got], "eval_episodes": got[0]["eval_episodes"],
+                  "eval_seed": got[0]["eval_seed"]}
+    for key in ("success_once", "success_at_end"):
+        v = [g[key] for g in got]
+        rows[task][key] = {"mean": statistics.mean(v), "std": statistics.pstdev(v), "per_seed": v}
+out = {"what": "offline MAGIC, 3000 steps (magic-train), evaluated on 50 report seeds 3 000 000...; push / pull: "
+               "the translation-invariant representation; stack: the default",
+       "command": "bash docs/results/cubes_n10_commands.sh run / stack, then gather", "tasks": rows}
+pathlib.Path("docs/results/cubes_offline.json").write_text(json.dumps(out, indent=2))
+for task, r in rows.items():
+    print(f"{task} ({r['num_demos']} demos): success_once {r['success_once']['mean']:.1%} +- {r['success_once']['std']:.1%} "
+          f"{r['success_once']['per_seed']}")
+PY
 fi
