@@ -69,7 +69,8 @@ if [ "$1" = gather ]; then
   done
   .venv/bin/python benchmarks/gather_games.py --seeds='[0]' --name=stackcube_n100_game --h1_against=A1 \
     --note="StackCube-v1, 100 clean demos, the default representation (3000 steps, one training seed); report seeds 3 000 000..., 30 episodes, ${GAME_STEPS:-5000} env steps; commands in docs/results/cubes_n10_commands.sh." \
-    --runs="{\"A0\": \"$G/stack_A0_s{seed}\", \"A1\": \"$G/stack_A1_s{seed}\"}"  .venv/bin/python - <<'PY'  # the offline checkpoints on the 50 report seeds (magic-train's own evaluation)
+    --runs="{\"A0\": \"$G/stack_A0_s{seed}\", \"A1\": \"$G/stack_A1_s{seed}\"}"
+  .venv/bin/python - <<'PY'  # the offline checkpoints on the 50 report seeds (magic-train's own evaluation)
 import json, pathlib, statistics
 rows = {}
 for t, task in (("push", "PushCube-v1"), ("pull", "PullCube-v1"), ("stack", "StackCube-v1")):
