@@ -169,11 +169,12 @@ def plot(table: dict, args, path: Path) -> None:
     bars.set_ylim(0, 1)
     bars.set_title(f"after {args.env_steps} env steps, {args.eval_episodes} unseen seeds, seeds {args.seeds}")
     bars.legend(fontsize=8)
-    for name in names:
+    palette = plt.get_cmap("tab10" if len(names) <= 10 else "tab20")  # past 10 runs tab10 would repeat a colour
+    for i, name in enumerate(names):
         c = table[name]["curve"]
         mean, std = np.array(c["success_once_mean"]), np.array(c["success_once_std"])
-        curves.plot(c["env_step"], mean, "o-", label=name)
-        curves.fill_between(c["env_step"], mean - std, mean + std, alpha=0.2)
+        curves.plot(c["env_step"], mean, "o-", label=name, color=palette(i % palette.N))
+        curves.fill_between(c["env_step"], mean - std, mean + std, alpha=0.2, color=palette(i % palette.N))
     curves.set_xlabel("env step")
     curves.set_ylabel("success_once")
     curves.set_ylim(0, 1)
