@@ -58,8 +58,9 @@ if [ "$1" = run ]; then
     g_push_A0_0 g_push_A1_0 g_pull_A0_0 g_pull_A1_0 g_push_A0_1 g_push_A1_1 g_pull_A0_1 g_pull_A1_1 \
     g_push_A0_2 g_push_A1_2 g_pull_A0_2 g_pull_A1_2
 fi
-if [ "$1" = stack ]; then  # one training seed
-  run_queue c_stack l_stack_0 g_stack_A0_0 g_stack_A1_0
+if [ "$1" = stack ]; then  # seed 0 first (one lane), then seeds 1 and 2 (two lanes)
+  run_queue c_stack l_stack_0 g_stack_A0_0 g_stack_A1_0 l_stack_1 l_stack_2 g_stack_A0_1 g_stack_A1_1 g_stack_A0_2 \
+    g_stack_A1_2
 fi
 if [ "$1" = gather ]; then
   for t in push pull; do
@@ -67,8 +68,8 @@ if [ "$1" = gather ]; then
       --note="$(task_of $t), 10 clean demos, translation-invariant checkpoints (3000 steps); report seeds 3 000 000..., 30 episodes, ${GAME_STEPS:-5000} env steps; commands in docs/results/cubes_n10_commands.sh." \
       --runs="{\"A0\": \"$G/${t}_A0_s{seed}\", \"A1\": \"$G/${t}_A1_s{seed}\"}"
   done
-  .venv/bin/python benchmarks/gather_games.py --seeds='[0]' --name=stackcube_n100_game --h1_against=A1 \
-    --note="StackCube-v1, 100 clean demos, the default representation (3000 steps, one training seed); report seeds 3 000 000..., 30 episodes, ${GAME_STEPS:-5000} env steps; commands in docs/results/cubes_n10_commands.sh." \
+  .venv/bin/python benchmarks/gather_games.py --seeds="${STACK_SEEDS:-[0,1,2]}" --name=stackcube_n100_game --h1_against=A1 \
+    --note="StackCube-v1, 100 clean demos, the default representation (3000 steps); report seeds 3 000 000..., 30 episodes, ${GAME_STEPS:-5000} env steps; commands in docs/results/cubes_n10_commands.sh." \
     --runs="{\"A0\": \"$G/stack_A0_s{seed}\", \"A1\": \"$G/stack_A1_s{seed}\"}"
   .venv/bin/python - <<'PY'  # the offline checkpoints on the 50 report seeds (magic-train's own evaluation)
 import json, pathlib, statistics
