@@ -1,6 +1,6 @@
 #!/bin/bash
 # issue 10, 2026-12-21 (fourth session): PushCube-v1 and PullCube-v1 from 10 demos, offline and then the game (A0 vs A1);
-# StackCube-v1 from 100 demos (one seed), the game's gain for A0 and A1.
+# StackCube-v1 from 100 demos (seeds 0-2), the game's gain for A0 and A1.
 # Push / pull: the recipe of PickCube's 10-demo games (pickcube_n10_lib.sh): 10 clean demos (collection seed 0), the
 # translation-invariant representation (--policy.absolute_xy=false, the gripper's two finger columns only), 3000 offline
 # steps per training seed, evaluated on 50 report seeds 3 000 000...; then A0 (the Learner's own Teacher, training) and
@@ -8,20 +8,20 @@
 # representation, as docs/results/stackcube_demo_curve.json (84 % there).
 # Two lanes share one queue, from the repository root (copy the file first if you will edit it while it runs):
 #   bash docs/results/cubes_n10_commands.sh run & bash docs/results/cubes_n10_commands.sh run &
-#   bash docs/results/cubes_n10_commands.sh stack
+#   bash docs/results/cubes_n10_commands.sh stack & bash docs/results/cubes_n10_commands.sh stack &
 #   bash docs/results/cubes_n10_commands.sh gather
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue (its O, D, collect, game are PickCube's and unused here)
 C=outputs/cubes_n10/claims G=outputs/cubes_n10/games
 mkdir -p $C $G
 task_of() { case $1 in push*) echo PushCube-v1 ;; pull*) echo PullCube-v1 ;; stack*) echo StackCube-v1 ;; esac; }
 demos_of() { case $1 in stack*) echo 100 ;; *) echo 10 ;; esac; }
-collect10() {  # t: clean demos (collection seed 0)
+collect_demos() {  # t: clean demos (collection seed 0)
   local n=$(demos_of $1)
   [ -d $D/${1}_$n/meta ] || .venv/bin/magic-collect --task=$(task_of $1) --num_demos=$n --workers=1 --seed=0 \
     --output=$D/${1}_$n --repo_id=local/${1}_$n --progress=false > outputs/logs/collect_${1}_$n.log 2>&1
 }
 learner() { echo outputs/cubes_n10/learner_$1_s$2; }
-train10() {  # t seed: the offline checkpoint, evaluated on the 50 report seeds
+train_learner() {  # t seed: the offline checkpoint, evaluated on the 50 report seeds
   local out=$(learner $1 $2) n=$(demos_of $1) representation=(--policy.absolute_xy=false '--policy.state_columns=[7,8]')
   [ $1 = stack ] && representation=()  # the default, as stackcube_demo_curve.json
   [ -f $out/summary.json ] && return
@@ -42,8 +42,8 @@ play() {  # t preset seed
 }
 job() {
   case $1 in
-    c_*) collect10 ${1#c_} ;;
-    l_*) train10 $(echo $1 | cut -d_ -f2) $(echo $1 | cut -d_ -f3) ;;
+    c_*) collect_demos ${1#c_} ;;
+    l_*) train_learner $(echo $1 | cut -d_ -f2) $(echo $1 | cut -d_ -f3) ;;
     g_*) play $(echo $1 | cut -d_ -f2) $(echo $1 | cut -d_ -f3) $(echo $1 | cut -d_ -f4) ;;
   esac
 }
@@ -79,7 +79,7 @@ for t, task in (("push", "PushCube-v1"), ("pull", "PullCube-v1"), ("stack", "Sta
     if not runs:
         continue
     got = [json.loads(r.read_text()) for r in runs]
-    rows[task] = {"num_demos": 100 if t == "stack" else 10, "seeds": [int(r.parent.name.rsplit("_s", 1)[1]) for r in runs],
+    rows[task] = {"num_demos": 100 if t == "stack" else 10,  # demos_of above "seeds": [int(r.parent.name.rsplit("_s", 1)[1]) for r in runs],
                   "train_s": [g["train_s"] for g in got], "eval_episodes": got[0]["eval_episodes"],
                   "eval_seed": got[0]["eval_seed"]}
     for key in ("success_once", "success_at_end"):
