@@ -79,7 +79,7 @@ for t, task in (("push", "PushCube-v1"), ("pull", "PullCube-v1"), ("stack", "Sta
     if not runs:
         continue
     got = [json.loads(r.read_text()) for r in runs]
-    rows[task] = {"num_demos": 100 if t == "stack" else 10,  # demos_of above "seeds": [int(r.parent.name.rsplit("_s", 1)[1]) for r in runs],
+    rows[task] = {"num_demos": 100 if t == "stack" else 10, "seeds": [int(r.parent.name.rsplit("_s", 1)[1]) for r in runs],
                   "train_s": [g["train_s"] for g in got], "eval_episodes": got[0]["eval_episodes"],
                   "eval_seed": got[0]["eval_seed"]}
     for key in ("success_once", "success_at_end"):
