@@ -7,8 +7,10 @@ shipped PickCube demos, with the coupling on (past its warm-up). SAC: CleanRL's 
 update (Gaussian tanh actor, twin Q with Polyak targets, learned entropy temperature), with MAGIC's
 observation width as input, its 10-D subgoal as action and the same hidden width and depth (3 x 256).
 The two are timed alternately, so machine load hits both alike; the figure is the ratio of medians.
-The coupling's share is the time of `objective.coupling_weights` (the Muscle VJP, grad_g Q_task, Teacher
-direction) inside MAGIC's forward. Beside the times, the floating-point operations of one update of
+The coupling's share is the time of `objective.coupling_weights` (the Muscle VJP, the Teacher direction,
+grad_g Q_task from the TD loss's own Q_task pass) inside MAGIC's forward; `terms_ms` times each term of
+the update the same way (R_T inside the critic term, the coupling inside it too), so the rest of the
+ratio can be read off. Beside the times, the floating-point operations of one update of
 each (torch's FlopCounterMode: matrix products, forward and backward) and their trainable parameters:
 the work a ratio of times cannot go below on any machine. Writes `<results_dir>/<name>.json`.
 """
@@ -42,6 +44,7 @@ class CostConfig:
     num_threads: int = 2
     results_dir: Path = REPO_ROOT / "docs" / "results"
     name: str = "update_cost"  # results file stem
+    fused_optimizer: bool = True  # MagicAdamWConfig.fused (false: torch's loop over parameter tensors)
     # MAGIC's config (the coupling is on from the first update); e.g. --policy.teacher_batch_size=64
     policy: MagicConfig = field(default_factory=lambda: MagicConfig(device="cpu", push_to_hub=False, warmup_steps=0))
 
@@ -117,32 +120,46 @@ def main() -> None:
     policy, _, _, batches = build(TrainConfig(dataset_root=cfg.dataset_root, output_dir=Path("/tmp/unused"),
                                               policy=cfg.policy))
     policy.train()
-    optimizer = policy.config.get_optimizer_preset().build(policy.get_optim_params())
+    preset = policy.config.get_optimizer_preset()
+    preset.fused = cfg.fused_optimizer
+    optimizer = preset.build(policy.get_optim_params())
     c = policy.config
     obs_dim = policy.eye.fuse[0].in_features
     sac = SAC(obs_dim, 10, c.hidden_dim, c.num_layers)
     sac_batch = [torch.randn(cfg.batch_size, obs_dim), torch.rand(cfg.batch_size, 10) * 2 - 1,
                  torch.randn(cfg.batch_size), torch.randn(cfg.batch_size, obs_dim), torch.zeros(cfg.batch_size)]
 
-    coupling_time = []
     from lerobot_magic.learner import objective
+    import lerobot_policy_magic.modeling_magic as modeling
 
-    original = objective.coupling_weights
+    term_times: dict[str, list[float]] = {}
 
-    def timed_coupling(*args, **kwargs):
-        t = time.perf_counter()
-        out = original(*args, **kwargs)
-        coupling_time.append(time.perf_counter() - t)
-        return out
+    def timed(module, name: str, label: str) -> None:
+        original = getattr(module, name)
 
-    objective.coupling_weights = timed_coupling  # critic_loss looks it up in its module at each call
+        def wrapper(*args, **kwargs):
+            t = time.perf_counter()
+            out = original(*args, **kwargs)
+            term_times.setdefault(label, []).append(time.perf_counter() - t)
+            return out
+
+        setattr(module, name, wrapper)  # callers look these names up in their module at each call
+
+    timed(objective, "coupling_weights", "coupling")
+    for name in ("critic_loss", "actor_loss", "muscle_loss"):
+        timed(objective, name, name)
+    timed(modeling, "teacher_loss", "teacher_loss")
 
     def magic_step():
         loss, _ = policy.forward(batches.sample(cfg.batch_size))
+        t = time.perf_counter()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        term_times.setdefault("backward", []).append(time.perf_counter() - t)
+        t = time.perf_counter()
         optimizer.step()
         policy.update()
+        term_times.setdefault("optimizer_step", []).append(time.perf_counter() - t)
 
     magic_t, sac_t = [], []
     for i in range(cfg.warmup + cfg.repeats):
@@ -151,7 +168,8 @@ def main() -> None:
         if i >= cfg.warmup:
             magic_t.append(dt_magic)
             sac_t.append(dt_sac)
-    coupling = coupling_time[cfg.warmup:]
+    coupling = term_times["coupling"][cfg.warmup:]
+    terms_ms = {k: round(statistics.median(v[cfg.warmup:cfg.warmup + cfg.repeats]) * 1000, 1) for k, v in term_times.items()}
     # The work itself, independent of the machine: floating-point operations of one update (matrix
     # products of forward and backward, as torch's profiler counts them; FlopCounterMode cannot watch
     # the coupling's autograd.grad) and the trainable parameters each update touches.
@@ -165,10 +183,12 @@ def main() -> None:
         "ratio": round(statistics.median(magic_t) / statistics.median(sac_t), 2),
         "coupling_ms": round(statistics.median(coupling) * 1000, 1),
         "coupling_share": round(statistics.median(coupling) / statistics.median(magic_t), 3),
+        "terms_ms": terms_ms,
         "magic_gflop": round(magic_flops / 1e9, 3), "sac_gflop": round(sac_flops / 1e9, 3),
         "flop_ratio": round(magic_flops / sac_flops, 2),
         "magic_params": magic_params, "sac_params": sac_params,
-        "teacher_batch_size": c.teacher_batch_size, "coupling_flow_steps": c.coupling_flow_steps,
+        "teacher_batch_size": c.teacher_batch_size, "distill_batch_size": c.distill_batch_size,
+        "coupling_flow_steps": c.coupling_flow_steps, "fused_optimizer": cfg.fused_optimizer,
         "muscle_flow_steps": c.muscle_flow_steps,
         "machine": f"{os.cpu_count()} CPU cores, no GPU",
         "command": "python benchmarks/update_cost.py " + " ".join(__import__("sys").argv[1:]),

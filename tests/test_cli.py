@@ -38,6 +38,9 @@ def test_lerobot_train_writes_a_loadable_checkpoint(trained_checkpoint):
     files = {p.name for p in trained_checkpoint.iterdir()}
     assert {"config.json", "model.safetensors", "train_config.json", "policy_preprocessor.json"} <= files
     assert json.loads((trained_checkpoint / "config.json").read_text())["type"] == "magic"
+    # lerobot-train took MAGIC's optimiser preset, fused AdamW, and saved it under its registered name
+    optimizer = json.loads((trained_checkpoint / "train_config.json").read_text())["optimizer"]
+    assert optimizer["type"] == "magic_adamw" and optimizer["fused"] is True
     policy = MagicPolicy.from_pretrained(trained_checkpoint)
     assert policy.num_updates.item() == 5  # update() ran after every optimizer step
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(trained_checkpoint))

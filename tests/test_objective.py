@@ -3,6 +3,7 @@ adapters on the shipped demos, then the same metric names on both sides."""
 
 import copy
 import dataclasses
+from unittest import mock
 
 import pytest
 import torch
@@ -16,7 +17,7 @@ from lerobot_magic.game.players import Players, clip_gradients, clip_groups
 from lerobot_magic.game.presets import build_configs
 from lerobot_magic.game.replay import demo_transitions
 from lerobot_magic.learner.objective import (LearnerObjective, SegmentBatch, actor_loss, bootstrap_discount,
-                                             coupling_beta_at, critic_loss, learner_loss, segment_outcome,
+                                             coupling_beta_at, coupling_weights, critic_loss, learner_loss, segment_outcome,
                                              task_critic_loss)
 from lerobot_magic.segments import (canonical_subgoal, subgoal_of, subgoal_with_gradient_in, tangent_covector,
                                     tangent_parts)
@@ -366,6 +367,30 @@ def test_the_critics_gradient_is_read_only_in_the_chosen_parts(tiny, state_datas
         GameConfig(preset="A0", critic_gradient_parts="rotation", **base).validate()
     with pytest.raises(ValueError, match="critic_gradient_parts"):
         MagicConfig(**TINY_POLICY, critic_gradient_parts="gripper")
+
+
+def test_the_td_forward_of_q_task_gives_the_coupling_its_gradient(tiny):
+    """critic_loss differentiates its own Q_task(s, g) forward for the coupling's grad_g Q_task: the same
+    beta_t per row as a separate gradient pass, and no separate pass."""
+    policy, _ = tiny
+    batch = hand_batch(policy, B=32)
+    step = policy.config.warmup_steps  # past the warm-up: the coupling reads both directions
+    signal = teacher_signal("learned", policy)
+    with torch.no_grad():
+        s, s_next = policy.encode(batch.obs), policy.encode(batch.next_obs)
+        teacher_obs = policy.teacher_obs_of(batch.obs)
+        r_teacher = signal.reward(teacher_obs, batch.tau, batch.tau_expert)
+    g = batch.subgoal.clone().requires_grad_(True)
+    torch.manual_seed(1)  # the pullback's Muscle noise, the same for both
+    shared, _ = coupling_weights(policy, s, batch, teacher_obs, r_teacher, signal, step,
+                                 task_value=(policy.critic.q_task(s, g), g))
+    torch.manual_seed(1)
+    alone, _ = coupling_weights(policy, s, batch, teacher_obs, r_teacher, signal, step)
+    assert 0 < (alone > 0).sum() < len(batch)  # rows the coupling trusts and rows it does not: a real comparison
+    assert torch.allclose(shared, alone, atol=1e-6)
+    with mock.patch.object(policy.critic, "task_value_gradient", side_effect=AssertionError("a second Q_task pass")):
+        loss, info = critic_loss(policy, batch, s, s_next, signal, step)
+    assert torch.isfinite(loss) and 0 <= info["coupling/beta_mean"] <= 1
 
 
 def test_teacher_signals():

@@ -174,20 +174,36 @@ def test_wrong_action_space_is_rejected():
         MagicConfig(coupling="trust-me")
 
 
-def test_cheaper_teacher_batch_and_vjp_unroll_are_opt_in(state_dataset_root):
-    """--policy.teacher_batch_size trains the Teacher on the batch's first rows; --policy.coupling_flow_steps
-    shortens the unroll the coupling's VJP differentiates. Defaults leave both as they were."""
-    policy, _, _, batch = _policy_and_batch(state_dataset_root, teacher_batch_size=4, coupling_flow_steps=1)
+def test_teacher_and_distillation_sub_batches_and_the_short_vjp_unroll(state_dataset_root):
+    """--policy.teacher_batch_size trains the Teacher on the batch's first rows, --policy.distill_batch_size
+    integrates the flow's ODE (the distillation target) for the first rows only, --policy.coupling_flow_steps
+    is the unroll the coupling's VJP differentiates; None means every row and the whole sampler."""
+    policy, _, _, batch = _policy_and_batch(state_dataset_root, teacher_batch_size=4, distill_batch_size=3,
+                                            coupling_flow_steps=1)
     policy.num_updates.fill_(10)  # past the tiny warm-up: the coupling runs the VJP
     with mock.patch.object(policy.teacher, "loss_from_features", wraps=policy.teacher.loss_from_features) as teacher_loss, \
+            mock.patch.object(policy.brain, "sample", wraps=policy.brain.sample) as flow_sample, \
             mock.patch.object(policy.muscle, "pullback", wraps=policy.muscle.pullback) as pullback:
         loss, info = policy.forward(batch)
     assert torch.isfinite(loss) and 0.0 <= info["coupling/beta_mean"] <= 1.0
     assert teacher_loss.call_args.args[1].shape[0] == 4  # 4 of the 8 rows
+    assert flow_sample.call_count == 1 and flow_sample.call_args.args[0].shape[0] == 3  # 3 of the 8
     assert pullback.call_args.kwargs["num_steps"] == 1
-    defaults = MagicConfig()
-    assert defaults.teacher_batch_size is None and defaults.coupling_flow_steps is None
+    everything, _, _, batch = _policy_and_batch(state_dataset_root, teacher_batch_size=None, distill_batch_size=None,
+                                                coupling_flow_steps=None)
+    everything.num_updates.fill_(10)
+    with mock.patch.object(everything.teacher, "loss_from_features", wraps=everything.teacher.loss_from_features) as teacher_loss, \
+            mock.patch.object(everything.brain, "sample", wraps=everything.brain.sample) as flow_sample, \
+            mock.patch.object(everything.muscle, "pullback", wraps=everything.muscle.pullback) as pullback:
+        everything.forward(batch)
+    assert teacher_loss.call_args.args[1].shape[0] == 8 and flow_sample.call_args.args[0].shape[0] == 8
+    assert pullback.call_args.kwargs["num_steps"] is None  # the Muscle's own muscle_flow_steps
+    defaults = MagicConfig()  # the measured choice (DESIGN.md "What an update costs")
+    assert (defaults.teacher_batch_size, defaults.distill_batch_size, defaults.coupling_flow_steps) == (64, 64, 1)
+    assert defaults.get_optimizer_preset().fused
     with pytest.raises(ValueError, match="teacher_batch_size must be >= 2"):
         MagicConfig(teacher_batch_size=1)
+    with pytest.raises(ValueError, match="distill_batch_size must be >= 1"):
+        MagicConfig(distill_batch_size=0)
     with pytest.raises(ValueError, match="coupling_flow_steps must be >= 1"):
         MagicConfig(coupling_flow_steps=0)

@@ -97,10 +97,11 @@ class Players:
         self.signal = teacher_signal(cfg.teacher, policy)
         self.learner_params = policy.learner_parameters()
         self.clip_groups = clip_groups(policy, cfg.grad_clip)
-        self.learner_opt = torch.optim.AdamW(self.learner_params, lr=cfg.learner_lr)
-        self.teacher_opt = torch.optim.AdamW(policy.teacher.parameters(), lr=cfg.teacher_lr)
+        # fused: one kernel per step instead of a Python loop over the parameter tensors (MagicAdamWConfig).
+        self.learner_opt = torch.optim.AdamW(self.learner_params, lr=cfg.learner_lr, fused=True)
+        self.teacher_opt = torch.optim.AdamW(policy.teacher.parameters(), lr=cfg.teacher_lr, fused=True)
         # The extra Q_task updates have their own Adam: the joint optimiser's moments stay those of its loss.
-        self.task_critic_opt = torch.optim.AdamW(policy.critic.q_task.parameters(), lr=cfg.learner_lr)
+        self.task_critic_opt = torch.optim.AdamW(policy.critic.q_task.parameters(), lr=cfg.learner_lr, fused=True)
         self.learner_schedule = RobbinsMonro(cfg.learner_kappa, cfg.schedule_n0)
         self.teacher_schedule = RobbinsMonro(cfg.teacher_kappa, cfg.schedule_n0)
         check_two_timescales(self.learner_schedule, self.teacher_schedule)

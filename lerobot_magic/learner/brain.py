@@ -50,13 +50,17 @@ class Brain(nn.Module):
         noise = self.draw_noise(s) if noise is None else noise
         return self.one_step(torch.cat([s, noise], dim=-1))
 
-    def distillation_loss(self, s: Tensor) -> tuple[Tensor, Tensor]:
-        """(mean |mu(s, z) - flow(s, z)|^2, mu(s, z)) for fresh z: the one-step policy's anchor to the flow."""
+    def distillation_loss(self, s: Tensor, rows: int | None = None) -> tuple[Tensor, Tensor]:
+        """(mean |mu(s, z) - flow(s, z)|^2, mu(s, z)) for fresh z: the one-step policy's anchor to the flow.
+        The loss reads the first `rows` rows only (None: all; rows are i.i.d.): its target integrates the
+        flow's ODE, num_flow_steps passes of the velocity MLP, the costliest term of an offline update.
+        mu(s, z) is returned for every row (one pass), for the actor's Q step."""
         noise = self.draw_noise(s)
+        n = s.shape[0] if rows is None else min(rows, s.shape[0])
         with torch.no_grad():
-            target = self.sample(s, noise)
+            target = self.sample(s[:n], noise[:n])
         g = self.act(s, noise)
-        return (g - target).pow(2).mean(), g
+        return (g[:n] - target).pow(2).mean(), g
 
 
 def importance_weights(q_values: Tensor, alpha: float) -> Tensor:

@@ -24,6 +24,7 @@ from typing import Callable
 
 import torch
 from torch import Tensor
+from torch.nn.utils import parametrize
 
 from lerobot_magic.coupling import CouplingInputs, coupling_beta
 from lerobot_magic.envs.maniskill import ACTION, OBS_TCP_POSE
@@ -135,6 +136,7 @@ class LearnerObjective:
 
     actor: str = "bc"  # "bc": flow matching on expert rows' subgoals; "fql": + Q_shaped's gradient; "isfm"
     distill_weight: float = 10.0  # fql: weight of the one-step policy's distillation to the flow (FQL's alpha)
+    distill_rows: int | None = None  # rows of a batch the distillation's ODE target is integrated for (None: all)
     q_warmup: int = 0  # fql: Learner updates before the -Q term starts (the critic learns the online data first)
     actor_q: str = "mean"  # fql: the twin heads' "mean" (FQL's default) or "min" (pessimistic) as the actor's Q
     # fql / isfm: the critic the actor climbs or weighs its candidates by. "shaped" (the paper's Q_shaped); "task"
@@ -159,6 +161,8 @@ class LearnerObjective:
             raise ValueError(f"alpha (entropy temperature) must be > 0 (Proposition 1); got {self.alpha}")
         if self.distill_weight < 0:
             raise ValueError(f"distill_weight must be >= 0; got {self.distill_weight}")
+        if self.distill_rows is not None and self.distill_rows < 1:
+            raise ValueError(f"distill_rows must be >= 1 or None; got {self.distill_rows}")
         if self.actor_q not in ("mean", "min"):
             raise ValueError(f"actor_q must be 'mean' or 'min'; got {self.actor_q!r}")
         if self.actor_critic not in ("shaped", "task"):
@@ -176,13 +180,15 @@ def teacher_pullback(policy, s: Tensor, g: Tensor, tcp_pose: Tensor, teacher_obs
     return policy.muscle.pullback(s, g, tcp_pose, direction, num_steps=policy.config.coupling_flow_steps)
 
 
-def coupling_beta_at(policy, s: Tensor, g: Tensor, v_t: Tensor | None, r_teacher: Tensor, step: int) -> Tensor:
+def coupling_beta_at(policy, s: Tensor, g: Tensor, v_t: Tensor | None, r_teacher: Tensor, step: int,
+                     grad_q_task: Tensor | None = None) -> Tensor:
     """beta_t per row at (s, g) by the configured coupling; `v_t` is the pulled-back Teacher direction
-    (None during the warm-up or for couplings that do not read it)."""
+    (None during the warm-up or for couplings that do not read it); `grad_q_task` is grad_g Q_task at
+    (s, g) where the caller already has it (None: computed here)."""
     c = policy.config
     inputs = CouplingInputs(teacher_reward=r_teacher, subgoal=g, outcome_beta=policy.outcome_beta)
     if v_t is not None:
-        grad_q = policy.critic.task_value_gradient(s, g)
+        grad_q = policy.critic.task_value_gradient(s, g) if grad_q_task is None else grad_q_task
         if c.coupling == "agreement":  # the cosine of real motions: both covectors in the tangent chart's parts
             v_t = tangent_parts(tangent_covector(g, v_t), c.critic_gradient_parts)
             grad_q = tangent_parts(tangent_covector(g, grad_q), c.critic_gradient_parts)
@@ -201,15 +207,20 @@ def needs_direction(policy, step: int) -> bool:
 
 
 def coupling_weights(policy, s: Tensor, batch: SegmentBatch, teacher_obs: Tensor, r_teacher: Tensor,
-                     signal: TeacherSignal, step: int) -> tuple[Tensor, dict]:
+                     signal: TeacherSignal, step: int,
+                     task_value: tuple[Tensor, Tensor] | None = None) -> tuple[Tensor, dict]:
     """beta_t per row at the Learner's (s, g): the configured coupling of the Teacher's direction,
     pulled back through the Muscle's Jacobian, against grad_g Q_task. `step` (Learner updates so far)
-    drives the warm-up."""
+    drives the warm-up. `task_value` = (Q_task(s, g) (2, B) with its graph, the g (requires grad) it was
+    read at): the TD loss's own forward pass, differentiated here for grad_g Q_task instead of a second one."""
     g = batch.subgoal
-    v_t = None
+    v_t = grad_q = None
     if needs_direction(policy, step):
         v_t, _ = teacher_pullback(policy, s, g, batch.obs[OBS_TCP_POSE], teacher_obs, signal, batch.tau_expert)
-    beta = coupling_beta_at(policy, s, g, v_t, r_teacher, step)
+        if task_value is not None:
+            q, g_read = task_value
+            (grad_q,) = torch.autograd.grad(q.min(0).values.sum(), g_read, retain_graph=True)
+    beta = coupling_beta_at(policy, s, g, v_t, r_teacher, step, grad_q_task=grad_q)
     return beta, {"beta_mean": beta.mean().item(), "beta_std": beta.std().item() if beta.numel() > 1 else 0.0}
 
 
@@ -224,12 +235,15 @@ def critic_loss(policy, batch: SegmentBatch, s: Tensor, s_next: Tensor, signal: 
         r_teacher = signal.reward(teacher_obs, batch.tau, batch.tau_expert)
         g_next = batch.next_subgoal if batch.next_subgoal is not None else p.choose_subgoal(s_next)
         discount = bootstrap_discount(batch.num_steps, batch.terminated, c.gamma)
-    beta, coupling_info = coupling_weights(p, s, batch, teacher_obs, r_teacher, signal, step)
+    # Q_task(s, g)'s forward serves its TD loss and, differentiated in g, the coupling's grad_g Q_task.
+    g = batch.subgoal.detach().requires_grad_(needs_direction(p, step))
+    q_task = p.critic.q_task(s, g)
+    beta, coupling_info = coupling_weights(p, s, batch, teacher_obs, r_teacher, signal, step, task_value=(q_task, g))
     with torch.no_grad():
         target_task = task_target(p, batch, s_next, g_next, discount)
         target_shaped = (batch.reward + beta * r_teacher
                          + discount * p.critic.q_shaped_target(s_next, g_next).min(0).values)
-    q_task, q_shaped = p.critic.q_task(s, batch.subgoal), p.critic.q_shaped(s, batch.subgoal)
+    q_shaped = p.critic.q_shaped(s, batch.subgoal)
     q_task_loss, q_shaped_loss = td_loss(q_task, target_task), td_loss(q_shaped, target_shaped)
     info = {
         "critic/q_task_loss": q_task_loss.item(), "critic/q_shaped_loss": q_shaped_loss.item(),
@@ -278,7 +292,7 @@ def actor_loss(policy, batch: SegmentBatch, s: Tensor, objective: LearnerObjecti
     else:
         bc = s.sum() * 0
     s_c = s.detach()
-    distill, g_mu = p.brain.distillation_loss(s_c)
+    distill, g_mu = p.brain.distillation_loss(s_c, objective.distill_rows)
     info = {"brain/loss": bc.item(), "brain/distill_loss": distill.item()}
     if objective.actor == "bc" or (objective.actor == "fql" and step < objective.q_warmup):
         return bc + distill, info
@@ -352,8 +366,10 @@ def learner_loss(policy, batch: SegmentBatch, objective: LearnerObjective, signa
     s = policy.encode(batch.obs)
     with torch.no_grad():  # s' only feeds the critics' targets: no backward through the Eye for it
         s_next = policy.encode(batch.next_obs)
-    terms = [critic_loss(policy, batch, s, s_next, signal, step, objective.critic_weight),
-             actor_loss(policy, batch, s, objective, step, signal)]
+    # The Teacher's spectrally normalised weights are computed once per loss, not at each of its calls.
+    with parametrize.cached():
+        terms = [critic_loss(policy, batch, s, s_next, signal, step, objective.critic_weight),
+                 actor_loss(policy, batch, s, objective, step, signal)]
     if objective.fit_muscle:
         terms.append(muscle_loss(policy, batch, s))
     loss = sum(term for term, _ in terms)
@@ -370,6 +386,7 @@ def teacher_loss(policy, batch: SegmentBatch, rows: int | None = None,
     n = len(batch) if rows is None else min(len(batch), rows)
     obs = {k: v[:n] for k, v in batch.obs.items()}
     features = policy.teacher.encoder(policy.teacher_obs_of(obs))
-    loss, info = policy.teacher.loss_from_features(features, batch.tau[:n], batch.tau_shifted[:n],
-                                                   None if extra_negatives is None else extra_negatives[:n])
+    with parametrize.cached():  # the EBM's spectrally normalised weights once for positives and negatives
+        loss, info = policy.teacher.loss_from_features(features, batch.tau[:n], batch.tau_shifted[:n],
+                                                       None if extra_negatives is None else extra_negatives[:n])
     return loss, {f"teacher/{k}": v for k, v in info.items()}

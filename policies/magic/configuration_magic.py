@@ -2,16 +2,32 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
+import torch
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.configs.types import FeatureType
-from lerobot.optim import AdamWConfig
+from lerobot.optim import AdamWConfig, OptimizerConfig
 
 from lerobot_magic.coupling import COUPLINGS
 from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_IMAGES_PREFIX, OBS_STATE, OBS_TCP_POSE, TASKS
 from lerobot_magic.observation import RAW_WIDTH, layout_from_names
 from lerobot_magic.segments import ACTION_DIM, CRITIC_GRADIENT_PARTS, tangent_parts_dim
+
+
+@OptimizerConfig.register_subclass("magic_adamw")
+@dataclass
+class MagicAdamWConfig(AdamWConfig):
+    """LeRobot's AdamW with torch's fused kernel (`--optimizer.fused=false` for the loop over tensors): MAGIC
+    steps about 60 parameter tensors, and the per-tensor loop cost 10.6 ms of an offline update against 3.9 ms
+    fused on these CPUs (DESIGN.md "What an update costs"). The arithmetic is AdamW's either way."""
+
+    fused: bool = True
+
+    def build(self, params) -> torch.optim.Optimizer:
+        kwargs = asdict(self)
+        kwargs.pop("grad_clip_norm")
+        return torch.optim.AdamW(params, **kwargs)
 
 
 @PreTrainedConfig.register_subclass("magic")
@@ -55,7 +71,13 @@ class MagicConfig(PreTrainedConfig):
     brain_prediction: str = "data"  # what the Brain's MLP outputs: "data" (x_1, see DESIGN.md) or "velocity"
     muscle_flow_steps: int = 10  # Euler steps when sampling a segment (also the VJP's unroll length)
     muscle_noise_std: float = 0.1  # source noise of the Muscle's residual flow (segment units)
-    coupling_flow_steps: int | None = None  # Muscle Euler steps the coupling's VJP differentiates (None: muscle_flow_steps)
+    # Muscle Euler steps the coupling's VJP differentiates (None: muscle_flow_steps). 1: the data-predicting Muscle's
+    # one-pass prediction of the segment, whose pulled-back direction has cosine 0.999 (median) with the 10-step
+    # unroll's at a trained checkpoint (docs/results/coupling_vjp.json) at a tenth of the cost.
+    coupling_flow_steps: int | None = 1
+    # offline: rows of each batch the one-step policy's distillation integrates the flow's ODE for (None: all): its
+    # target costs brain_flow_steps passes of the Brain's MLP, 1.0 of an update's 4.5 GFLOP at all 256 rows.
+    distill_batch_size: int | None = 64
 
     # --- dual critic ---
     gamma: float = 0.99  # per env step; a segment bootstraps with gamma ** horizon
@@ -72,7 +94,10 @@ class MagicConfig(PreTrainedConfig):
     # the expert's plan better on the Learner's own states (DESIGN.md "The Teacher's direction").
     teacher_direction_time: float = 0.3
     teacher_state_dim: int = 128
-    teacher_batch_size: int | None = None  # offline: rows of each batch the Teacher's losses use (None: all)
+    # offline: rows of each batch the Teacher's losses use (None: all). 64 of 256: the Teacher's InfoNCE (five
+    # segments per row) and FM losses, forward and backward, were 2.1 of an update's 8.5 GFLOP at all rows
+    # (DESIGN.md "What an update costs").
+    teacher_batch_size: int | None = 64
 
     # --- coupling ---
     coupling: str = "agreement"  # one of lerobot_magic.coupling.COUPLINGS
@@ -140,6 +165,8 @@ class MagicConfig(PreTrainedConfig):
             raise ValueError(f"beta_0 must be in [0, 1]; got {self.beta_0}")
         if self.teacher_batch_size is not None and self.teacher_batch_size < 2:
             raise ValueError(f"teacher_batch_size must be >= 2 (InfoNCE needs other rows) or None; got {self.teacher_batch_size}")
+        if self.distill_batch_size is not None and self.distill_batch_size < 1:
+            raise ValueError(f"distill_batch_size must be >= 1 or None; got {self.distill_batch_size}")
         if self.coupling_flow_steps is not None and self.coupling_flow_steps < 1:
             raise ValueError(f"coupling_flow_steps must be >= 1 or None; got {self.coupling_flow_steps}")
         if self.position_scale <= 0:
@@ -167,8 +194,8 @@ class MagicConfig(PreTrainedConfig):
     def reward_delta_indices(self) -> list[int]:
         return list(range(self.n_action_steps))  # the rewards collected until the next decision
 
-    def get_optimizer_preset(self) -> AdamWConfig:
-        return AdamWConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay,
+    def get_optimizer_preset(self) -> MagicAdamWConfig:
+        return MagicAdamWConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay,
                            grad_clip_norm=self.optimizer_grad_clip_norm)
 
     def get_scheduler_preset(self):

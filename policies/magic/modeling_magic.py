@@ -16,6 +16,7 @@ from collections import deque
 
 import torch
 from torch import Tensor, nn
+from torch.nn.utils import parametrize
 
 from lerobot.policies.pretrained import PreTrainedPolicy
 
@@ -160,7 +161,8 @@ class MagicPolicy(PreTrainedPolicy):
 
     @property
     def offline_objective(self) -> LearnerObjective:
-        return LearnerObjective(actor="bc", fit_muscle=True, critic_weight=self.config.critic_weight)
+        return LearnerObjective(actor="bc", fit_muscle=True, critic_weight=self.config.critic_weight,
+                                distill_rows=self.config.distill_batch_size)
 
     # ------------------------------------------------------------------ offline objective
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
@@ -173,9 +175,11 @@ class MagicPolicy(PreTrainedPolicy):
         c = self.config
         segments = SegmentBatch.from_lerobot(batch, self.obs_keys, c.horizon, c.time_shift, c.gamma, c.position_scale,
                                              c.n_action_steps)
-        loss, info = learner_loss(self, segments, self.offline_objective, LearnedTeacher(self.teacher),
-                                  step=int(self.num_updates.item()))
-        t_loss, t_info = teacher_loss(self, segments, rows=c.teacher_batch_size)
+        # One spectral normalisation of the Teacher's EBM weights for the whole update (R_T and its own loss).
+        with parametrize.cached():
+            loss, info = learner_loss(self, segments, self.offline_objective, LearnedTeacher(self.teacher),
+                                      step=int(self.num_updates.item()))
+            t_loss, t_info = teacher_loss(self, segments, rows=c.teacher_batch_size)
         return loss + t_loss, {**t_info, **info}
 
     def encode(self, obs: dict[str, Tensor]) -> Tensor:
