@@ -174,6 +174,19 @@ def test_wrong_action_space_is_rejected():
         MagicConfig(coupling="trust-me")
 
 
+def test_one_offline_update_reaches_every_trainable_parameter(state_dataset_root):
+    """Past the warm-up, one forward + backward gives every trainable tensor a gradient: the Teacher's
+    spectrally normalised EBM weights included (a weight computed once under no_grad and reused would
+    silently leave them untrained while the biases still learn)."""
+    policy, _, _, batch = _policy_and_batch(state_dataset_root)
+    policy.num_updates.fill_(10)
+    loss, _ = policy.forward(batch)
+    loss.backward()
+    missing = [n for n, p in policy.named_parameters() if p.requires_grad and (p.grad is None or not p.grad.abs().sum() > 0)]
+    assert not missing, f"no gradient reached {missing}"
+    assert any("ebm" in n and "original" in n for n, _ in policy.named_parameters())  # the spectral norm is there
+
+
 def test_teacher_and_distillation_sub_batches_and_the_short_vjp_unroll(state_dataset_root):
     """--policy.teacher_batch_size trains the Teacher on the batch's first rows, --policy.distill_batch_size
     integrates the flow's ODE (the distillation target) for the first rows only, --policy.coupling_flow_steps

@@ -24,7 +24,6 @@ from typing import Callable
 
 import torch
 from torch import Tensor
-from torch.nn.utils import parametrize
 
 from lerobot_magic.coupling import CouplingInputs, coupling_beta
 from lerobot_magic.envs.maniskill import ACTION, OBS_TCP_POSE
@@ -366,10 +365,8 @@ def learner_loss(policy, batch: SegmentBatch, objective: LearnerObjective, signa
     s = policy.encode(batch.obs)
     with torch.no_grad():  # s' only feeds the critics' targets: no backward through the Eye for it
         s_next = policy.encode(batch.next_obs)
-    # The Teacher's spectrally normalised weights are computed once per loss, not at each of its calls.
-    with parametrize.cached():
-        terms = [critic_loss(policy, batch, s, s_next, signal, step, objective.critic_weight),
-                 actor_loss(policy, batch, s, objective, step, signal)]
+    terms = [critic_loss(policy, batch, s, s_next, signal, step, objective.critic_weight),
+             actor_loss(policy, batch, s, objective, step, signal)]
     if objective.fit_muscle:
         terms.append(muscle_loss(policy, batch, s))
     loss = sum(term for term, _ in terms)
@@ -386,7 +383,6 @@ def teacher_loss(policy, batch: SegmentBatch, rows: int | None = None,
     n = len(batch) if rows is None else min(len(batch), rows)
     obs = {k: v[:n] for k, v in batch.obs.items()}
     features = policy.teacher.encoder(policy.teacher_obs_of(obs))
-    with parametrize.cached():  # the EBM's spectrally normalised weights once for positives and negatives
-        loss, info = policy.teacher.loss_from_features(features, batch.tau[:n], batch.tau_shifted[:n],
-                                                       None if extra_negatives is None else extra_negatives[:n])
+    loss, info = policy.teacher.loss_from_features(features, batch.tau[:n], batch.tau_shifted[:n],
+                                                   None if extra_negatives is None else extra_negatives[:n])
     return loss, {f"teacher/{k}": v for k, v in info.items()}

@@ -71,7 +71,10 @@ class Teacher(nn.Module):
                 negatives = torch.cat([negatives, extra_negatives], dim=1)
                 names += [f"learner{k}" if extra_negatives.shape[1] > 1 else "learner"
                           for k in range(extra_negatives.shape[1])]
-            energy_pos, energy_neg = self.ebm(s, tau), self.ebm(s, negatives)
+            # One EBM pass over the positive and its negatives: the spectral norm's power iteration and
+            # weight division run once per loss, not once per call.
+            energies = self.ebm(s, torch.cat([tau[:, None], negatives], dim=1))
+            energy_pos, energy_neg = energies[:, 0], energies[:, 1:]
             # Where the expert holds still (an episode's last frames) the time-shifted segment is the
             # positive itself: no negative, so it leaves the softmax instead of pulling E_pos up.
             valid = torch.ones_like(energy_neg, dtype=torch.bool)

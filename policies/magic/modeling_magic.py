@@ -16,7 +16,6 @@ from collections import deque
 
 import torch
 from torch import Tensor, nn
-from torch.nn.utils import parametrize
 
 from lerobot.policies.pretrained import PreTrainedPolicy
 
@@ -175,11 +174,9 @@ class MagicPolicy(PreTrainedPolicy):
         c = self.config
         segments = SegmentBatch.from_lerobot(batch, self.obs_keys, c.horizon, c.time_shift, c.gamma, c.position_scale,
                                              c.n_action_steps)
-        # One spectral normalisation of the Teacher's EBM weights for the whole update (R_T and its own loss).
-        with parametrize.cached():
-            loss, info = learner_loss(self, segments, self.offline_objective, LearnedTeacher(self.teacher),
-                                      step=int(self.num_updates.item()))
-            t_loss, t_info = teacher_loss(self, segments, rows=c.teacher_batch_size)
+        loss, info = learner_loss(self, segments, self.offline_objective, LearnedTeacher(self.teacher),
+                                  step=int(self.num_updates.item()))
+        t_loss, t_info = teacher_loss(self, segments, rows=c.teacher_batch_size)
         return loss + t_loss, {**t_info, **info}
 
     def encode(self, obs: dict[str, Tensor]) -> Tensor:
