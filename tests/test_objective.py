@@ -499,6 +499,17 @@ def test_presets_build_new_configs_and_keep_the_architecture(tiny):
         build_configs(GameConfig(preset="A8"), config)
 
 
+def test_the_game_differentiates_the_muscles_whole_unroll_unless_told(tiny):
+    """An offline checkpoint's one-pass coupling VJP (MagicConfig's default) does not carry into the game:
+    the game's coupling differentiates the Muscle's whole unroll unless --coupling_flow_steps says otherwise."""
+    policy, _ = tiny
+    offline = dataclasses.replace(policy.config, coupling_flow_steps=1)
+    assert build_configs(GameConfig(preset="A0"), offline)[1].coupling_flow_steps is None
+    assert build_configs(GameConfig(preset="A0", coupling_flow_steps=2), offline)[1].coupling_flow_steps == 2
+    with pytest.raises(ValueError, match="coupling_flow_steps must be >= 1"):
+        build_configs(GameConfig(preset="A0", coupling_flow_steps=0), offline)
+
+
 def test_a_flag_the_user_gives_wins_over_the_presets_value(tiny):
     policy, _ = tiny
     game, _, description = build_configs(GameConfig(preset="A0_dir", teacher_direction_weight=4.0), policy.config)

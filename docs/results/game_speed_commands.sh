@@ -13,9 +13,6 @@ mkdir -p $OLD/path
 ln -sfn $OLD/code/lerobot_magic $OLD/path/lerobot_magic
 ln -sfn $OLD/code/policies/magic $OLD/path/lerobot_policy_magic
 ln -sfn $M/.vulkan $OLD/path/.vulkan
-# a checkpoint written by the new magic-train carries coupling_flow_steps=1: the same weights with that config
-rm -rf $OLD/ckpt_new && cp -r $CKPT $OLD/ckpt_new
-python3 -c "import json,sys; p=sys.argv[1]; d=json.load(open(p)); d['coupling_flow_steps']=1; json.dump(d, open(p,'w'), indent=4)" $OLD/ckpt_new/config.json
 run() {  # name pythonpath checkpoint
   (cd /tmp && PYTHONPATH=$2 OMP_NUM_THREADS=1 $M/.venv/bin/magic-finetune --policy.path=$3 \
     --env.task=PickCube-v1 --dataset_root=$M/outputs/datasets/pickcube_10 --dataset_repo_id=local/pickcube_10 --num_demos=10 \
@@ -24,7 +21,7 @@ run() {  # name pythonpath checkpoint
 }
 rm -rf $OLD/games
 run before $OLD/path $CKPT &
-run after "" $OLD/ckpt_new &
+run after "" $CKPT &  # the game differentiates the Muscle's whole unroll on both (--coupling_flow_steps unset)
 wait
 python3 - $OLD $M/docs/results/game_speed.json <<'PY'
 import json, sys

@@ -115,6 +115,11 @@ class GameConfig:
     # step (segments.CRITIC_GRADIENT_PARTS: "all", "translation_gripper"); None keeps the checkpoint's own. Changing
     # it resets the coupling's margin to the new part's own random-cosine spread 1/sqrt(d) (DESIGN.md).
     critic_gradient_parts: str | None = None
+    # Muscle Euler steps the game's coupling VJP differentiates (None: the Muscle's whole unroll, whatever the
+    # offline checkpoint used). Offline one pass is the default (MagicConfig.coupling_flow_steps); in the game two
+    # A0 runs with one pass fell from 80 % to 5-10 % by 5000 env steps where the whole unroll held 80-90 %
+    # (DESIGN.md "What an update costs").
+    coupling_flow_steps: int | None = None
     # The critic the fql actor climbs (isfm: weighs by): None = Q_task where no Teacher shapes, Q_shaped otherwise
     # (the paper); "task" or "shaped" to choose, e.g. a Teacher-guided game whose actor ignores the inherited
     # offline Q_shaped (DESIGN.md "Holding a working policy in the game").
@@ -227,6 +232,9 @@ class GameConfig:
         if self.critic_gradient_parts not in (None, *CRITIC_GRADIENT_PARTS):
             raise ValueError(f"--critic_gradient_parts must be one of {sorted(CRITIC_GRADIENT_PARTS)} (or unset: the "
                              f"checkpoint's own); got {self.critic_gradient_parts!r}")
+        if self.coupling_flow_steps is not None and self.coupling_flow_steps < 1:
+            raise ValueError(f"--coupling_flow_steps must be >= 1 or unset (the Muscle's whole unroll); got "
+                             f"{self.coupling_flow_steps}")
         if self.num_demos is not None and self.num_demos < 1:
             raise ValueError(f"--num_demos must be >= 1 or None; got {self.num_demos}")
         if not 0.0 <= self.demo_fraction <= 1.0:

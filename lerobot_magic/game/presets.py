@@ -98,6 +98,6 @@ def build_configs(game, policy_config):
     # The fql actor improves the one-step policy, so that is the Brain that acts (and is evaluated).
     policy_config = replace(policy_config, **policy_values, warmup_steps=game.warmup_steps,
                             brain_actor="one_step" if game.actor == "fql" else "flow",
-                            subgoal_candidates=game.subgoal_candidates)
+                            subgoal_candidates=game.subgoal_candidates, coupling_flow_steps=game.coupling_flow_steps)
     game.validate()
     return game, policy_config, description
