@@ -116,9 +116,9 @@ class GameConfig:
     # it resets the coupling's margin to the new part's own random-cosine spread 1/sqrt(d) (DESIGN.md).
     critic_gradient_parts: str | None = None
     # Muscle Euler steps the game's coupling VJP differentiates (None: the Muscle's whole unroll, whatever the
-    # offline checkpoint used). Offline one pass is the default (MagicConfig.coupling_flow_steps); in the game two
-    # A0 runs with one pass fell from 80 % to 5-10 % by 5000 env steps where the whole unroll held 80-90 %
-    # (DESIGN.md "What an update costs").
+    # offline checkpoint used). Offline one pass is the default (MagicConfig.coupling_flow_steps); the game keeps
+    # the unroll every committed game ran, since one pass is validated on demo states only (DESIGN.md "What an
+    # update costs": A0 games collapsed with either).
     coupling_flow_steps: int | None = None
     # The critic the fql actor climbs (isfm: weighs by): None = Q_task where no Teacher shapes, Q_shaped otherwise
     # (the paper); "task" or "shaped" to choose, e.g. a Teacher-guided game whose actor ignores the inherited

@@ -74,7 +74,7 @@ class MagicConfig(PreTrainedConfig):
     # Muscle Euler steps the coupling's VJP differentiates (None: muscle_flow_steps). 1: the data-predicting Muscle's
     # one-pass prediction of the segment, whose pulled-back direction has cosine 0.999 (median) with the 10-step
     # unroll's at a trained checkpoint (docs/results/coupling_vjp.json) at a tenth of the cost. Offline only: the
-    # game differentiates the whole unroll unless told (GameConfig.coupling_flow_steps; one pass collapsed it).
+    # game differentiates the whole unroll unless told (GameConfig.coupling_flow_steps).
     coupling_flow_steps: int | None = 1
     # offline: rows of each batch the one-step policy's distillation integrates the flow's ODE for (None: all): its
     # target costs brain_flow_steps passes of the Brain's MLP, 1.0 of an update's 4.5 GFLOP at all 256 rows.
