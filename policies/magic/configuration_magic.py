@@ -18,9 +18,9 @@ from lerobot_magic.segments import ACTION_DIM, CRITIC_GRADIENT_PARTS, tangent_pa
 @OptimizerConfig.register_subclass("magic_adamw")
 @dataclass
 class MagicAdamWConfig(AdamWConfig):
-    """LeRobot's AdamW with torch's fused kernel (`--optimizer.fused=false` for the loop over tensors): MAGIC
-    steps about 60 parameter tensors, and the per-tensor loop cost 10.6 ms of an offline update against 3.9 ms
-    fused on these CPUs (DESIGN.md "What an update costs"). The arithmetic is AdamW's either way."""
+    """LeRobot's AdamW with torch's fused kernel (`fused=False`: torch's loop over the tensors): MAGIC steps
+    about 60 parameter tensors, and the loop cost 10.6 ms of an offline update against 3.3 ms fused on these
+    CPUs (DESIGN.md "What an update costs"). The arithmetic is AdamW's either way."""
 
     fused: bool = True
 
@@ -77,7 +77,7 @@ class MagicConfig(PreTrainedConfig):
     # game differentiates the whole unroll unless told (GameConfig.coupling_flow_steps).
     coupling_flow_steps: int | None = 1
     # offline: rows of each batch the one-step policy's distillation integrates the flow's ODE for (None: all): its
-    # target costs brain_flow_steps passes of the Brain's MLP, 1.0 of an update's 4.5 GFLOP at all 256 rows.
+    # target costs brain_flow_steps passes of the Brain's MLP, 1.0 GFLOP per update at all 256 rows.
     distill_batch_size: int | None = 64
 
     # --- dual critic ---
