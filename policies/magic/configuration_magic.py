@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
-import torch
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.configs.types import FeatureType
 from lerobot.optim import AdamWConfig, OptimizerConfig
@@ -22,12 +21,7 @@ class MagicAdamWConfig(AdamWConfig):
     about 60 parameter tensors, and the loop cost 10.6 ms of an offline update against 3.3 ms fused on these
     CPUs (DESIGN.md "What an update costs"). The arithmetic is AdamW's either way."""
 
-    fused: bool = True
-
-    def build(self, params) -> torch.optim.Optimizer:
-        kwargs = asdict(self)
-        kwargs.pop("grad_clip_norm")
-        return torch.optim.AdamW(params, **kwargs)
+    fused: bool = True  # AdamWConfig.build passes every field but grad_clip_norm to torch.optim.AdamW
 
 
 @PreTrainedConfig.register_subclass("magic")
