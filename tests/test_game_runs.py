@@ -222,8 +222,8 @@ def test_non_finite_reward_stops_the_run_and_keeps_the_last_checkpoint(tmp_path,
         return result
 
     monkeypatch.setattr(SegmentEnv, "run_segment", corrupted)
-    with pytest.raises(NonFiniteError, match="non-finite reward .* at env step 32"):
-        Game(tiny_game(tmp_path, save_freq=16)).run()
+    with pytest.raises(NonFiniteError, match="non-finite reward .* at env step 32"):  # the env in this process
+        Game(tiny_game(tmp_path, save_freq=16, env={"overlap_sim": False})).run()
     checkpoint = last_checkpoint(tmp_path)
     assert checkpoint.name == "000000032"  # 8-step decisions: saved after the 4th; the 5th brought the NaN
     assert load_game_state(checkpoint)["state"]["env_step"] == 32
@@ -365,11 +365,50 @@ def test_cpu_envs_across_worker_processes(tmp_path):
         assert np.linalg.norm(result.actions[0, -1, :3] - hold[0, -1, :3]) > 0.02  # the expert moved
         np.testing.assert_allclose(result.actions[1], hold[1], atol=1e-6)  # the Learner's targets ran
         assert env.next_seeds == [22, 23]  # worker i draws seed + i, seed + i + 2, ...
+        before = env.obs["observation.state"].copy()
+        env.start_segment(hold_segment(env.obs), max_steps=4)  # returns at once; the workers step
+        np.testing.assert_array_equal(env.obs["observation.state"], before)  # obs is the pre-segment one until collected
+        with pytest.raises(RuntimeError, match="'expert_lookahead' while 'run_segment' is still running"):
+            env.expert_lookahead()
+        result = env.finish_segment()
+        assert result.num_steps.tolist() == [4, 4]
+        np.testing.assert_array_equal(env.obs["observation.state"], result.next_obs["observation.state"])
+        with pytest.raises(RuntimeError, match="finish_segment\\(\\) without a start_segment"):
+            env.finish_segment()
     finally:
         env.close()
     summary = Game(tiny_game(tmp_path, preset="A10", env_steps=96, learning_starts=32,
                              env={"num_workers": 2})).run()
     assert summary["env_steps"] == 96 and summary["segments"] >= 6 and summary["segments"] % 2 == 0  # 2 per decision
+
+
+def test_the_sim_steps_in_its_worker_while_the_learner_updates(tmp_path, monkeypatch):
+    """The default game (overlap_sim): every update runs while a segment is in flight in the worker, and
+    every segment still reaches the online buffer."""
+    from lerobot_magic.game.vector_env import ProcessSegmentEnv
+
+    in_flight = []
+    original = Game.update
+
+    def update(self):
+        in_flight.append(getattr(self.env, "_pending", None))  # a SegmentEnv has none
+        return original(self)
+
+    monkeypatch.setattr(Game, "update", update)
+    game = Game(tiny_game(tmp_path / "overlapped", preset="A0"))
+    assert isinstance(game.env, ProcessSegmentEnv) and game.overlaps
+    summary = game.run()
+    assert summary["env_steps"] == 240 and summary["learner_updates"] == len(in_flight) > 0
+    assert set(in_flight) == {"run_segment"}
+    assert len(game.online) == summary["segments"] == 30  # 8-step decisions, none lost to the overlap
+    # the first updates wait one segment longer than in turn-taking: learning_starts is read before the segment
+    assert summary["learner_updates"] == 2 * (30 - 32 // 8)
+
+    in_flight.clear()
+    turns = Game(tiny_game(tmp_path / "turns", preset="A0", env={"overlap_sim": False}))
+    assert isinstance(turns.env, SegmentEnv) and not turns.overlaps
+    summary = turns.run()
+    assert summary["learner_updates"] == 2 * (30 - 32 // 8 + 1) and set(in_flight) == {None}
 
 
 def test_metrics_reach_weights_and_biases_offline(tmp_path, monkeypatch):

@@ -46,6 +46,11 @@ class GameEnvConfig:
     reward: str = "sparse"
     num_envs: int = 1  # sub-scenes of one env: 1 on physx_cpu, hundreds on physx_cuda
     num_workers: int = 1  # physx_cpu only: envs in this many worker processes, stepped in parallel
+    # physx_cpu: the env steps in its worker process while this process runs the segment's Learner and Teacher
+    # updates (one core on the sim, the rest on the math); those updates then see the replay without the segment
+    # in flight, a lag of one segment (DESIGN.md "The game's two cores"). False: sim and updates take turns here.
+    # LIBERO and arms always play in this process.
+    overlap_sim: bool = True
     sim_backend: str = "cpu"  # "cpu" or "gpu"
     max_episode_steps: int | None = None  # default: the task's budget (envs/maniskill.py::TASKS)
     # An arm instead of a ManiSkill task (robots/online.py): "so100_sim" (the simulated SO-100 with a scripted

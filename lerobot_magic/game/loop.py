@@ -4,7 +4,8 @@ Per decision: the Learner decides (Eye -> Brain -> Muscle), the expert may be as
 oracle Teacher and DAgger's labels, a takeover for interventions), the env runs n_action_steps of the
 segment (a takeover its whole segment), the transition goes to the online buffer (and to D_E when an
 expert made it), rerun gets beta_t and the segment, then `updates_per_segment` Learner updates run
-(per decision), each followed by N_T Teacher updates.
+(per decision), each followed by N_T Teacher updates. With `--env.overlap_sim` (the default on physx_cpu)
+those updates run while the segment steps in a worker process, on the rows before it.
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ def make_segment_env(cfg: GameConfig, horizon: int, seeds: list[int] | None, wit
     kwargs = dict(task=cfg.env.task, obs_mode=cfg.env.obs_type, num_envs=cfg.env.num_envs,
                   sim_backend=cfg.env.sim_backend, reward_mode=cfg.env.reward, gamma=gamma,
                   max_episode_steps=cfg.env.max_episode_steps, horizon=horizon, with_expert=with_expert)
-    if cfg.env.num_workers > 1:
+    if cfg.env.num_workers > 1 or (cfg.env.overlap_sim and cfg.env.sim_backend == "cpu"):
         from lerobot_magic.game.vector_env import ProcessSegmentEnv
 
         return ProcessSegmentEnv(cfg.env.num_workers, seeds=seeds, seed=cfg.env_seed, **kwargs)
@@ -154,6 +155,8 @@ class Game:
         if env is None:
             env = make_segment_env(cfg, c.horizon, self.state["env_seeds"], self.needs_expert, c.gamma)
         self.env = env
+        # The sim steps in its worker process while this one updates (a LeRobot arm or LIBERO plays in-process).
+        self.overlaps = cfg.env.overlap_sim and callable(getattr(env, "start_segment", None))
         # An .rrd cannot be appended to: a resumed run records into its own file.
         self.rerun = RerunLog(cfg.rerun, out, RRD_NAME if resume_from is None
                               else f"game_from_{self.state['env_step']:09d}.rrd")
@@ -221,6 +224,12 @@ class Game:
 
     # ------------------------------------------------------------------ one segment
     def play_segment(self) -> None:
+        self.finish_segment(self.start_segment())
+
+    def start_segment(self) -> dict:
+        """Decide, ask the expert where the preset does, and set the segment running: in a worker process
+        that steps on while the caller updates (`overlap_sim`), else to its end here. What `finish_segment`
+        needs comes back."""
         cfg, env, c = self.cfg, self.env, self.policy.config
         obs = to_tensor_obs({k: env.obs[k] for k in self.obs_keys})
         for key, value in obs.items():
@@ -248,7 +257,21 @@ class Game:
         # run it); an expert's takeover runs its whole segment, which becomes a D_E positive.
         remaining = cfg.env_steps - self.state["env_step"]
         steps = c.horizon if takeover.any() else c.n_action_steps
-        result = env.run_segment(decision.actions, takeover, max_steps=min(steps, max(1, -(-remaining // n))))
+        max_steps = min(steps, max(1, -(-remaining // n)))
+        pending = dict(obs=obs, decision=decision, label=label, lookahead=lookahead, tau_expert=tau_expert)
+        if self.overlaps:
+            env.start_segment(decision.actions, takeover, max_steps=max_steps)
+        else:
+            pending["result"] = env.run_segment(decision.actions, takeover, max_steps=max_steps)
+        return pending
+
+    def finish_segment(self, pending: dict) -> None:
+        """The segment's outcome into the buffers (online, D_E on takeovers and labels), rerun and the counters."""
+        cfg, env, c = self.cfg, self.env, self.policy.config
+        obs, decision, label, lookahead, tau_expert = (pending[k] for k in ("obs", "decision", "label", "lookahead",
+                                                                           "tau_expert"))
+        n = env.num_envs
+        result = pending["result"] if "result" in pending else env.finish_segment()
         check_finite("reward", result.rewards, f" at env step {self.state['env_step']}")
         self.players.follow_trial(result.success.any(1), result.done)  # the outcome coupling's A/B (else a no-op)
         next_obs = to_tensor_obs({k: result.next_obs[k] for k in self.obs_keys})
@@ -355,8 +378,9 @@ class Game:
         try:
             while self.state["env_step"] < cfg.env_steps:
                 before_step = self.state["env_step"]
-                self.play_segment()
-                bar.update(self.state["env_step"] - before_step)
+                pending = self.start_segment()
+                if not self.overlaps:  # overlapping, the updates run while the segment steps, on the rows before it
+                    self.finish_segment(pending)
                 if self.state["env_step"] >= cfg.learning_starts and len(self.online) > 0:
                     for _ in range(cfg.updates_per_segment * self.env.num_envs):
                         row = self.update()
@@ -367,6 +391,9 @@ class Game:
                                             queries=self.counter.used, refresh=False)
                     for _ in range(cfg.task_critic_updates * self.env.num_envs):
                         self.players.task_critic_update(self.sample_batch())
+                if self.overlaps:
+                    self.finish_segment(pending)
+                bar.update(self.state["env_step"] - before_step)
                 self.state["elapsed_s"] = time.time() - start
                 if next_eval is not None and self.state["env_step"] >= next_eval and self.state["env_step"] < cfg.env_steps:
                     entry = self.evaluate()

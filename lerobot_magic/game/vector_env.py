@@ -2,6 +2,10 @@
 the same interface as one batched `SegmentEnv` with N = W sub-envs. A segment runs in all workers at
 once (16 steps each), so the sim parallelises while the Learner waits, as in ManiSkill's CPU vector
 envs; the expert lives in the worker next to its env (takeovers and lookaheads need the sim state).
+
+`start_segment` / `finish_segment` split a segment in two, so the caller can work while the workers step:
+the game runs its Learner and Teacher updates there (`GameEnvConfig.overlap_sim`), one core on the sim and
+the rest on the math, as asynchronous actor-learner setups do.
 """
 
 from __future__ import annotations
@@ -73,6 +77,7 @@ class ProcessSegmentEnv:
         self.obs: dict[str, np.ndarray] = {}
         self.finished_episodes: list[dict] = []
         self._next_seeds = list(seeds)
+        self._pending: str | None = None  # the command the workers are running, between _send and _collect
 
     @staticmethod
     def _receive(conn):
@@ -82,8 +87,18 @@ class ProcessSegmentEnv:
         return payload
 
     def _call(self, command: str, per_worker_args: list[tuple]) -> list:
+        self._send(command, per_worker_args)
+        return self._collect(command)
+
+    def _send(self, command: str, per_worker_args: list[tuple]) -> None:
+        if self._pending is not None:
+            raise RuntimeError(f"{command!r} while {self._pending!r} is still running: call finish_segment() first")
         for conn, args in zip(self.conns, per_worker_args):
             conn.send((command, args))
+        self._pending = command
+
+    def _collect(self, command: str) -> list:
+        self._pending = None
         outs = []
         for i, conn in enumerate(self.conns):
             out, obs, finished, next_seed = self._receive(conn)
@@ -104,9 +119,20 @@ class ProcessSegmentEnv:
 
     def run_segment(self, actions: np.ndarray, takeover: np.ndarray | None = None,
                     max_steps: int | None = None) -> SegmentResult:
+        self.start_segment(actions, takeover, max_steps)
+        return self.finish_segment()
+
+    def start_segment(self, actions: np.ndarray, takeover: np.ndarray | None = None,
+                      max_steps: int | None = None) -> None:
+        """Send the segment to the workers and return at once; `obs` stays the pre-segment one until
+        `finish_segment` collects the result."""
         takeover = np.zeros(self.num_envs, dtype=bool) if takeover is None else takeover
-        return _concat(self._call("run_segment", [(actions[i : i + 1], takeover[i : i + 1], max_steps)
-                                                  for i in range(self.num_envs)]))
+        self._send("run_segment", [(actions[i : i + 1], takeover[i : i + 1], max_steps) for i in range(self.num_envs)])
+
+    def finish_segment(self) -> SegmentResult:
+        if self._pending != "run_segment":
+            raise RuntimeError("finish_segment() without a start_segment() in flight")
+        return _concat(self._collect("run_segment"))
 
     def human_takeover(self) -> np.ndarray:
         return np.zeros(self.num_envs, dtype=bool)
