@@ -111,7 +111,10 @@ class GameConfig:
     # pulled back at it; beta = P(those episodes succeed more often than the others). Evaluation never steers. 4 cm told
     # a 200-demo Teacher from an adversarial one on PickCube where 2 cm did not (seed 0's probe, DESIGN.md).
     outcome_step: float = 0.04
-    distill_weight: float = 10.0  # fql actor: pull of the one-step policy towards the flow Brain (FQL's alpha)
+    # fql actor: pull of the one-step policy towards the flow Brain (FQL's alpha). 300 is FQL's value for OGBench's
+    # cube tasks; at 10 (its locomotion value, the default before 2026-12-22) the actor climbed the critic's errors
+    # and make demo's games fell from 85 % to 5-45 % by 5k env steps (DESIGN.md "The distillation pull on PickCube").
+    distill_weight: float = 300.0
     actor_q: str = "mean"  # fql actor: climb the twin heads' "mean" (FQL's default) or their "min" (pessimistic)
     # fql actor: weight of the Teacher's direction v_T (pulled back to the subgoal, gated by beta_t) in the one-step
     # policy's update; 0: the Teacher acts only through the reward Q_shaped learns (the paper as printed)
