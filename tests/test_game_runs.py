@@ -1,6 +1,7 @@
 """The game in real ManiSkill (PickCube-v1, CPU): every preset, beta_t in rerun, NaN stops, the segment env."""
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -397,6 +398,7 @@ def test_the_sim_steps_in_its_worker_while_the_learner_updates(tmp_path, monkeyp
     monkeypatch.setattr(Game, "update", update)
     game = Game(tiny_game(tmp_path / "overlapped", preset="A0"))
     assert isinstance(game.env, ProcessSegmentEnv) and game.overlaps
+    assert torch.get_num_threads() <= max(1, (os.cpu_count() or 2) - 1)  # a core left to the sim's worker
     summary = game.run()
     assert summary["env_steps"] == 240 and summary["learner_updates"] == len(in_flight) > 0
     assert set(in_flight) == {"run_segment"}

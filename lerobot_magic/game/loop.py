@@ -11,6 +11,7 @@ those updates run while the segment steps in a worker process, on the rows befor
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -157,6 +158,8 @@ class Game:
         self.env = env
         # The sim steps in its worker process while this one updates (a LeRobot arm or LIBERO plays in-process).
         self.overlaps = cfg.env.overlap_sim and callable(getattr(env, "start_segment", None))
+        if self.overlaps:  # the workers' cores are theirs: on 2 cores 2 update threads beside the sim gained nothing
+            torch.set_num_threads(min(torch.get_num_threads(), max(1, (os.cpu_count() or 2) - env.num_envs)))
         # An .rrd cannot be appended to: a resumed run records into its own file.
         self.rerun = RerunLog(cfg.rerun, out, RRD_NAME if resume_from is None
                               else f"game_from_{self.state['env_step']:09d}.rrd")
