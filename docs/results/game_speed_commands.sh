@@ -14,7 +14,7 @@ ln -sfn $OLD/code/lerobot_magic $OLD/path/lerobot_magic
 ln -sfn $OLD/code/policies/magic $OLD/path/lerobot_policy_magic
 ln -sfn $M/.vulkan $OLD/path/.vulkan
 run() {  # name pythonpath checkpoint
-  (cd /tmp && PYTHONPATH=$2 OMP_NUM_THREADS=1 $M/.venv/bin/magic-finetune --policy.path=$3 \
+  (cd /tmp && PYTHONPATH=$2 OMP_NUM_THREADS=1 $M/.venv/bin/magic-finetune --distill_weight=10 --policy.path=$3 \
     --env.task=PickCube-v1 --dataset_root=$M/outputs/datasets/pickcube_10 --dataset_repo_id=local/pickcube_10 --num_demos=10 \
     --eval_episodes=2 --rerun=off --progress=false --env_steps=2000 --eval_freq=0 --seed=0 --preset=A0 \
     --output_dir=$OLD/games/$1 > $OLD/$1.log 2>&1)
