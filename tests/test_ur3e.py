@@ -312,8 +312,23 @@ def test_magic_finetune_plays_on_the_fake_ur3e_with_a_persons_takeovers(ur3e_run
     game = Game(cfg)
     person = game.env.teleop
     demo_rows = len(game.expert_buffer)
+    arm = game.env.arm
+    followed = []  # (the TCP xyz the adapter read, the target it streamed) for each of the person's actions
+    real_follow, real_read = arm.follow, arm.robot.get_observation
+
+    def spying_follow(action):
+        reads = []
+        arm.robot.get_observation = lambda: reads.append(real_read()) or reads[-1]
+        try:
+            sent = real_follow(action)
+        finally:
+            arm.robot.get_observation = real_read
+        followed.append((torch.tensor([reads[-1][f"tcp.{c}"] for c in "xyz"]), sent))
+        return sent
+
+    arm.follow = spying_follow
     summary = game.run()
-    assert summary["env_steps"] == 40 and summary["human_takeovers"] >= 1 and person.actions > 0
+    assert summary["env_steps"] == 40 and summary["human_takeovers"] >= 1 and person.actions == len(followed) > 0
     # the person's "success" at the 6th event read ended the evaluation episode before it: success once
     assert game.state["evals"][0]["success_once"] == 1.0 and [e["n_episodes"] for e in game.state["evals"]] == [1, 1]
     online = game.online.ordered()
@@ -321,17 +336,21 @@ def test_magic_finetune_plays_on_the_fake_ur3e_with_a_persons_takeovers(ur3e_run
     assert taken.any() and not taken[0]  # the policy drives first
     assert len(game.expert_buffer) == demo_rows + int(taken.sum())  # the person's segments joined D_E
     first = int(torch.nonzero(taken)[0])
-    # the person held (+1, 0, -0.5) and "close": their targets walk along +x and down, the gripper closed
+    # The person held (+1, 0, -0.5) and "close": each streamed target is the TCP read at that moment plus
+    # ee_step_m times the deltas (orientation held). Where the arm itself goes between reads depends on wall-clock
+    # time and the fake controller's joint-space tracking (under CPU load it drifted 3 mm sideways over 11 reads
+    # while moving 3 mm along x), so the contract is checked per read, not on the path.
+    step = arm.ee_step_m * torch.tensor([1.0, 0.0, -0.5])
+    for tcp, sent in followed:
+        assert torch.allclose(sent[:3].double() - tcp.double(), step.double(), atol=1e-6), (tcp, sent)
+    # the flagged segment records what was streamed, in the order it was streamed (tau is relative to the
+    # decision's TCP, so its steps are compared)
     n = int(online["num_steps"][first])
-    # How far the targets walk depends on how far the fake arm moved in wall-clock time between reads (it was
-    # 2.7 mm beside two training jobs, more when idle), so the check is the direction and that it never goes back
-    # by more than a fraction of a millimetre: each target is the *actual* TCP plus the step, and under CPU load the
-    # adapter's 0.2 s command timeout can fire between two reads (servoStop: the arm holds where its joints are, and
-    # streaming restarts from there), which once put a target 0.2 mm behind the one before.
     targets = online["tau"][first, :n, :3] * game.policy.config.position_scale
+    streamed = torch.stack([sent[:3] for _, sent in followed[:n]])
+    assert n >= 2 and torch.allclose(targets - targets[0], streamed - streamed[0], atol=1e-5)
     walk = targets[-1] - targets[0]
-    assert n >= 2 and walk[0] > 0.001 and walk[2] < -0.0005 and abs(walk[1]) < 0.5 * walk[0]
-    assert (targets[1:, 0] - targets[:-1, 0] > -5e-4).all()
+    assert walk[0] > 0.001 and walk[2] < -0.0005  # and the arm went where the person pushed it
     assert (online["tau"][first, :n, 9] == -1.0).all()
     assert FakeRTDE.shared().controller.servo_commands > before and not person.is_connected  # closed by the game
     assert (tmp_path / "game" / "summary.json").exists()
