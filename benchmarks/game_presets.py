@@ -53,6 +53,9 @@ class GamePresetsConfig:
     # the fql actor's pull towards the flow Brain, every preset (the game's default, 300, since 2026-12-22; the
     # committed game_presets / pickcube_n10_game figures ran at 10)
     distill_weight: float = 300.0
+    # Muscle steps the coupling's VJP differentiates, every preset (the game's default, 1, since 2026-12-22; null: the
+    # whole unroll, which every committed game_presets / pickcube_n10_game figure ran)
+    coupling_flow_steps: int | None = 1
 
 
 def main() -> None:
@@ -85,7 +88,8 @@ def main() -> None:
                     output_dir=out, resume=resume, preset=preset, seed=seed, env_seed=100_000 + 10_000 * seed,
                     env_steps=args.env_steps, eval_episodes=args.eval_episodes, eval_freq=args.eval_freq,
                     eval_seed=args.eval_seed, save_freq=args.env_steps, log_freq=25, rerun="off", progress=False,
-                    successes_join_demos=args.successes_join_demos, distill_weight=args.distill_weight))
+                    successes_join_demos=args.successes_join_demos, distill_weight=args.distill_weight,
+                    coupling_flow_steps=args.coupling_flow_steps))
                 print(f"{preset} seed {seed}: {summary['success_before']} -> {summary['success_after']} "
                       f"({time.time() - start:.0f} s)", flush=True)
             runs[f"{preset}_s{seed}"] = summary
@@ -95,7 +99,7 @@ def main() -> None:
     result = {"task": args.task, "checkpoint": str(args.checkpoint), "env_steps": args.env_steps,
               "num_demos": args.num_demos, "eval_episodes": args.eval_episodes, "eval_seed": args.eval_seed,
               "seeds": args.seeds, "successes_join_demos": args.successes_join_demos, "distill_weight": args.distill_weight,
-              "machine": "2 CPU cores, no GPU", "presets": table}
+              "coupling_flow_steps": args.coupling_flow_steps, "machine": "2 CPU cores, no GPU", "presets": table}
     if "A0" in table and "A1" in table:
         result["h1"] = h1(table["A0"]["curve"], table["A1"]["curve"])
     args.output_dir.mkdir(parents=True, exist_ok=True)

@@ -47,6 +47,9 @@ class LiberoObjectConfig:
     # game's default. DESIGN.md "Holding a working policy": the default 10 lets the actor's -Q term wreck a 20/20
     # LIBERO policy within 1250 env steps; games with another value get their own run folders
     distill_weight: float | None = None
+    # Muscle steps the games' coupling VJP differentiates (GameConfig.coupling_flow_steps: 1 since 2026-12-22; null:
+    # the whole unroll, which every committed LIBERO game ran)
+    coupling_flow_steps: int | None = 1
     # what the games' grad_clip_norm bounds (GameConfig.grad_clip): "joint" or "per_module"; per-module games get their
     # own run folders ("_pm")
     grad_clip: str = "joint"
@@ -155,7 +158,9 @@ def game(args, task: int, row: str, seed: int, preset: str, data: Path, checkpoi
     if not (out / "summary.json").exists():
         start(args, out)
         resume = (out / "checkpoints" / "last").exists()
-        overrides = {} if teacher_lr is None else {"teacher_lr": teacher_lr}
+        overrides = {"coupling_flow_steps": args.coupling_flow_steps}
+        if teacher_lr is not None:
+            overrides["teacher_lr"] = teacher_lr
         if args.distill_weight is not None:
             overrides["distill_weight"] = args.distill_weight
         if args.grad_clip != "joint":

@@ -499,15 +499,16 @@ def test_presets_build_new_configs_and_keep_the_architecture(tiny):
         build_configs(GameConfig(preset="A8"), config)
 
 
-def test_the_game_differentiates_the_muscles_whole_unroll_unless_told(tiny):
-    """An offline checkpoint's one-pass coupling VJP (MagicConfig's default) does not carry into the game:
-    the game's coupling differentiates the Muscle's whole unroll unless --coupling_flow_steps says otherwise."""
+def test_the_games_coupling_differentiates_one_muscle_pass_unless_told(tiny):
+    """The game's coupling VJP runs through one Muscle pass by default, whatever the checkpoint used offline;
+    --coupling_flow_steps=null differentiates the Muscle's whole unroll (the game's default before), n: n steps."""
     policy, _ = tiny
-    offline = dataclasses.replace(policy.config, coupling_flow_steps=1)
-    assert build_configs(GameConfig(preset="A0"), offline)[1].coupling_flow_steps is None
-    assert build_configs(GameConfig(preset="A0", coupling_flow_steps=2), offline)[1].coupling_flow_steps == 2
+    unrolled = dataclasses.replace(policy.config, coupling_flow_steps=None)
+    assert build_configs(GameConfig(preset="A0"), unrolled)[1].coupling_flow_steps == 1
+    assert build_configs(GameConfig(preset="A0", coupling_flow_steps=None), policy.config)[1].coupling_flow_steps is None
+    assert build_configs(GameConfig(preset="A0", coupling_flow_steps=2), unrolled)[1].coupling_flow_steps == 2
     with pytest.raises(ValueError, match="coupling_flow_steps must be >= 1"):
-        build_configs(GameConfig(preset="A0", coupling_flow_steps=0), offline)
+        build_configs(GameConfig(preset="A0", coupling_flow_steps=0), unrolled)
 
 
 def test_a_flag_the_user_gives_wins_over_the_presets_value(tiny):

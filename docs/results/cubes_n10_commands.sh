@@ -34,7 +34,7 @@ play() {  # t preset seed
   local out=$G/$1_$2_s$3
   [ -f $out/summary.json ] && return
   rm -rf $out
-  .venv/bin/magic-finetune --distill_weight=10 --policy.path=$(learner $1 $3)/checkpoints/last/pretrained_model --env.task=$(task_of $1) \
+  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$(learner $1 $3)/checkpoints/last/pretrained_model --env.task=$(task_of $1) \
     --dataset_root=$D/${1}_$(demos_of $1) --dataset_repo_id=local/${1}_$(demos_of $1) --num_demos=$(demos_of $1) \
     --eval_episodes=30 --rerun=off \
     --progress=false --env_steps=${GAME_STEPS:-5000} --eval_freq=2500 --eval_seed=3000000 --preset=$2 --seed=$3 \

@@ -10,7 +10,7 @@ cd "$(dirname "$0")/../.."
 CK=${CK:?CK=<an offline checkpoint folder, .../pretrained_model>}
 OUT=${OUT:-/tmp/game_overlap}
 run() {  # name threads extra-flags
-  OMP_NUM_THREADS=$2 .venv/bin/magic-finetune --policy.path=$CK --env.task=PickCube-v1 \
+  OMP_NUM_THREADS=$2 .venv/bin/magic-finetune --coupling_flow_steps=null --policy.path=$CK --env.task=PickCube-v1 \
     --dataset_root=datasets/pickcube_state --dataset_repo_id=local/pickcube_state --preset=A0 --seed=0 \
     --env_steps=2000 --eval_episodes=1 --eval_freq=0 --rerun=off --progress=false --output_dir=$OUT/$1 $3 \
     > $OUT/$1.log 2>&1

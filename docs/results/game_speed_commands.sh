@@ -13,15 +13,17 @@ mkdir -p $OLD/path
 ln -sfn $OLD/code/lerobot_magic $OLD/path/lerobot_magic
 ln -sfn $OLD/code/policies/magic $OLD/path/lerobot_policy_magic
 ln -sfn $M/.vulkan $OLD/path/.vulkan
-run() {  # name pythonpath checkpoint
+run() {  # name pythonpath checkpoint extra...
   (cd /tmp && PYTHONPATH=$2 OMP_NUM_THREADS=1 $M/.venv/bin/magic-finetune --distill_weight=10 --policy.path=$3 \
     --env.task=PickCube-v1 --dataset_root=$M/outputs/datasets/pickcube_10 --dataset_repo_id=local/pickcube_10 --num_demos=10 \
     --eval_episodes=2 --rerun=off --progress=false --env_steps=2000 --eval_freq=0 --seed=0 --preset=A0 \
-    --output_dir=$OLD/games/$1 > $OLD/$1.log 2>&1)
+    "${@:4}" --output_dir=$OLD/games/$1 > $OLD/$1.log 2>&1)
 }
 rm -rf $OLD/games
 run before $OLD/path $CKPT &
-run after "" $CKPT &  # the game differentiates the Muscle's whole unroll on both (--coupling_flow_steps unset)
+# the game differentiates the Muscle's whole unroll on both (03cb0b9 knows no --coupling_flow_steps; the code after
+# needs null since one pass became the game's default, 2026-12-22)
+run after "" $CKPT --coupling_flow_steps=null &
 wait
 python3 - $OLD $M/docs/results/game_speed.json <<'PY'
 import json, sys

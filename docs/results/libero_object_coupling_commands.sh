@@ -4,7 +4,7 @@
 # finished (datasets, offline runs, on-policy figures, games), so the lanes below ran side by side on the 2 cores
 # (each its own process, one thread) and the last call only gathers.
 export OMP_NUM_THREADS=1
-B=".venv/bin/python benchmarks/libero_object.py --seeds=[0] --eval_seed=3000000 --env_steps=2500 --eval_freq=2500"
+B=".venv/bin/python benchmarks/libero_object.py --coupling_flow_steps=null --seeds=[0] --eval_seed=3000000 --env_steps=2500 --eval_freq=2500"
 H="$B --output_dir=outputs/libero_magic"
 # 1. datasets (50 demos per task and variant) and offline MAGIC (30 demos, 3000 steps), per task
 $H --tasks='[0]' --variants='[clean,noisy_high]' --presets='[]' --name=_t0
@@ -26,7 +26,7 @@ $H --tasks='[0]' --variants='[]' --bad_teachers='[clean]' --presets='[A0_dir_bet
 $H --tasks='[0]' --variants='[]' --bad_teachers='[clean]' --presets='[A0]' --name=_h_a0
 # 4. a rerun recording: the game from task 0's noisy_high checkpoint, A0 with the coupling from the first update
 #    (no warm-up), the first 280 env steps (two episodes); beta_t per env step under /coupling/beta
-.venv/bin/magic-finetune --distill_weight=10 --policy.path=outputs/libero_magic/train_task0_noisy_high_s0/checkpoints/last/pretrained_model \
+.venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=outputs/libero_magic/train_task0_noisy_high_s0/checkpoints/last/pretrained_model \
   --env.task=libero_object/0 --dataset_root=outputs/libero_magic/task0_noisy_high --dataset_repo_id=local/task0_noisy_high \
   --num_demos=30 --preset=A0 --env_steps=280 --eval_episodes=1 --eval_seed=3000000 --env_seed=3000001 --rerun=save \
   --warmup_steps=0 --progress=false --output_dir=outputs/libero_magic/rerun_one_episode

@@ -2,7 +2,7 @@
 # issue 12 / 10, 2026-12-19: why the LIBERO game wrecked a 20/20 policy, and the games with a stronger BC anchor.
 # Lanes ran side by side on the 2 cores (one thread each); every call reuses what an earlier one finished.
 export OMP_NUM_THREADS=1
-B=".venv/bin/python benchmarks/libero_object.py --eval_seed=3000000 --env_steps=2500 --eval_freq=2500"
+B=".venv/bin/python benchmarks/libero_object.py --coupling_flow_steps=null --eval_seed=3000000 --env_steps=2500 --eval_freq=2500"
 H="$B --output_dir=outputs/libero_magic"
 # 1. datasets and offline checkpoints (clean Learners; the adversarial demos' Teachers), task 0, seeds 0 and 1
 $H --tasks='[0]' --variants='[clean]' --seeds='[0,1]' --presets='[]' --name=_s01
@@ -10,7 +10,7 @@ $H --tasks='[0]' --variants='[adversarial]' --seeds='[0,1]' --presets='[]' --nam
 # 2. the diagnosis: seed 1's clean checkpoint, tuning seeds 1 000 000, 20 placements, evaluated at 1250 and 2500
 #    (run before the A1 actor climbed Q_task: commit 76836d1's game)
 CK=outputs/libero_magic/train_task0_clean_s1/checkpoints/last/pretrained_model
-G=".venv/bin/magic-finetune --distill_weight=10 --policy.path=$CK --env.task=libero_object/0 --dataset_root=outputs/libero_magic/task0_clean \
+G=".venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$CK --env.task=libero_object/0 --dataset_root=outputs/libero_magic/task0_clean \
  --dataset_repo_id=local/task0_clean --num_demos=30 --seed=1 --env_seed=110000 --env_steps=2500 --eval_episodes=20 \
  --eval_freq=1250 --eval_seed=1000000 --save_freq=2500 --log_freq=25 --rerun=off --progress=false"
 $G --output_dir=outputs/diag/A1 --preset=A1
@@ -58,7 +58,7 @@ for T in 1 2; do (
 $B --distill_weight=300 --tasks='[1,2]' --seeds='[0]' --variants='[clean]' --bad_teachers='[adversarial]' \
    --on_policy_episodes=10 --presets='[A1,A0]' --gather_only=true --output_dir=docs/results --name=libero_object_game_hold_tasks12
 # 8. (2026-12-20) the task-1 A0 drop: the same game with the actor climbing Q_task instead of the inherited Q_shaped
-.venv/bin/magic-finetune --distill_weight=10 --policy.path=outputs/libero_magic/train_task1_clean_s0/checkpoints/last/pretrained_model \
+.venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=outputs/libero_magic/train_task1_clean_s0/checkpoints/last/pretrained_model \
   --env.task=libero_object/1 --dataset_root=outputs/libero_magic/task1_clean --dataset_repo_id=local/task1_clean \
   --num_demos=30 --preset=A0 --seed=0 --env_steps=2500 --eval_freq=2500 --eval_episodes=20 --eval_seed=3000000 \
   --save_freq=2500 --distill_weight=300 --rerun=off --progress=false --actor_critic=task \
@@ -71,7 +71,7 @@ OFF=outputs/libero_magic/train_task1_clean_s0/checkpoints/last/pretrained_model
 for part in brain.one_step muscle eye; do (
   [ -d outputs/diag/task1_A0_with_offline_$part ] || .venv/bin/python benchmarks/transplant_teacher.py \
     --learner=$A0 --teacher=$OFF "--parts=[$part]" --output=outputs/diag/task1_A0_with_offline_$part
-  .venv/bin/magic-finetune --distill_weight=10 --policy.path=outputs/diag/task1_A0_with_offline_$part --env.task=libero_object/1 \
+  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=outputs/diag/task1_A0_with_offline_$part --env.task=libero_object/1 \
     --dataset_root=outputs/libero_magic/task1_clean --dataset_repo_id=local/task1_clean --num_demos=30 --preset=A0 \
     --seed=0 --env_steps=1 --eval_episodes=20 --eval_seed=3000000 --distill_weight=300 --rerun=off --progress=false \
     --output_dir=outputs/diag/task1_A0_with_offline_${part}_eval
@@ -84,7 +84,7 @@ $B --distill_weight=300 --tasks='[0,1,2]' --seeds='[0,1,2]' --variants='[clean]'
 #     on R_T dominates in A0 (11-16 during the warm-up against A1's 0.5-0.9). A0 with the clip off, the two seeds that
 #     dropped; env_seed as the harness sets it
 for s in 0 2; do
-  .venv/bin/magic-finetune --distill_weight=10 --policy.path=outputs/libero_magic/train_task1_clean_s$s/checkpoints/last/pretrained_model \
+  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=outputs/libero_magic/train_task1_clean_s$s/checkpoints/last/pretrained_model \
     --env.task=libero_object/1 --dataset_root=outputs/libero_magic/task1_clean --dataset_repo_id=local/task1_clean \
     --num_demos=30 --preset=A0 --seed=$s --env_seed=$((100000 + 10000 * s)) --env_steps=2500 --eval_freq=2500 \
     --eval_episodes=20 --eval_seed=3000000 --save_freq=2500 --log_freq=25 --distill_weight=300 --rerun=off \
@@ -107,7 +107,7 @@ for s in 0 1 2; do $H --distill_weight=300 --grad_clip=per_module --tasks='[1]' 
 CK0=outputs/libero_magic/train_task1_clean_s0/checkpoints/last/pretrained_model
 for pair in "10 11" "12 13"; do (
   for k in $pair; do
-    .venv/bin/magic-finetune --distill_weight=10 --policy.path=$CK0 --env.task=libero_object/1 --dataset_root=outputs/libero_magic/task1_clean \
+    .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$CK0 --env.task=libero_object/1 --dataset_root=outputs/libero_magic/task1_clean \
       --dataset_repo_id=local/task1_clean --num_demos=30 --preset=A1 --seed=$k --env_seed=100000 --env_steps=2500 \
       --eval_freq=2500 --eval_episodes=20 --eval_seed=3000000 --save_freq=2500 --log_freq=25 --distill_weight=300 \
       --rerun=off --progress=false --output_dir=outputs/diag/task1_A1_stream$k > outputs/logs/task1_A1_stream$k.log 2>&1

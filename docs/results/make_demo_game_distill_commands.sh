@@ -12,7 +12,7 @@ CK=${CK:-/tmp/offline_update_game_start/cheap_s1001/train/checkpoints/last/pretr
 OUT=${OUT:-/tmp/dw}
 mkdir -p $OUT
 for w in 300 100; do
-  OMP_NUM_THREADS=1 .venv/bin/magic-finetune --policy.path=$CK --env.task=PickCube-v1 --dataset_root=datasets/pickcube_state \
+  OMP_NUM_THREADS=1 .venv/bin/magic-finetune --coupling_flow_steps=null --policy.path=$CK --env.task=PickCube-v1 --dataset_root=datasets/pickcube_state \
     --dataset_repo_id=local/pickcube_state --preset=A0 --seed=1001 --env_steps=10000 --eval_episodes=20 --eval_seed=1000000 \
     --eval_freq=2500 --rerun=off --progress=false --distill_weight=$w --output_dir=$OUT/w$w > $OUT/w$w.log 2>&1 &
 done

@@ -9,7 +9,7 @@ cd "$(dirname "$0")/../.."
 CK=${CK:-/tmp/demo_run/train/checkpoints/last/pretrained_model}
 OUT=${OUT:-/tmp/make_demo_game_unroll}
 g() {  # name extra-flags
-  OMP_NUM_THREADS=1 .venv/bin/magic-finetune --distill_weight=10 --policy.path=$CK --env.task=PickCube-v1 --dataset_root=datasets/pickcube_state \
+  OMP_NUM_THREADS=1 .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$CK --env.task=PickCube-v1 --dataset_root=datasets/pickcube_state \
     --dataset_repo_id=local/pickcube_state --preset=A0 --seed=1000 --env_steps=10000 --eval_episodes=20 --eval_seed=1000000 \
     --eval_freq=2500 --rerun=off --progress=false --output_dir=$OUT/$1 $2 > $OUT/$1.log 2>&1
 }

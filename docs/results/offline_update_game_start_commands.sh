@@ -15,7 +15,7 @@ lane() {  # name offline-flags
     OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1 .venv/bin/magic-train --dataset_root=datasets/pickcube_state \
       --dataset_repo_id=local/pickcube_state --output_dir=$d/train --steps=3000 --batch_size=256 --log_freq=100 \
       --seed=$s --progress=false $2 > $d.train.log 2>&1
-    OMP_NUM_THREADS=1 .venv/bin/magic-finetune --distill_weight=10 --policy.path=$d/train/checkpoints/last/pretrained_model \
+    OMP_NUM_THREADS=1 .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$d/train/checkpoints/last/pretrained_model \
       --env.task=PickCube-v1 --dataset_root=datasets/pickcube_state --dataset_repo_id=local/pickcube_state \
       --preset=A0 --seed=$s --env_steps=10000 --eval_episodes=20 --eval_seed=1000000 --eval_freq=2500 \
       --rerun=off --progress=false --output_dir=$d/game > $d.game.log 2>&1

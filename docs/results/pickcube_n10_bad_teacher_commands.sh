@@ -25,7 +25,7 @@ run() {  # name preset ckpt seed extra...
   local name=$1 preset=$2 ckpt=$3 seed=$4; shift 4
   [ -f $O/games/$name/summary.json ] && return
   rm -rf $O/games/$name
-  .venv/bin/magic-finetune --distill_weight=10 --policy.path=$ckpt --dataset_root=outputs/datasets/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$ckpt --dataset_root=outputs/datasets/pickcube_10 --dataset_repo_id=local/pickcube_10 \
     --num_demos=10 --env_steps=5000 --eval_freq=2500 --eval_episodes=30 --eval_seed=3000000 --rerun=off --progress=false \
     --preset=$preset --seed=$seed "$@" --output_dir=$O/games/$name > outputs/logs/bt_$name.log 2>&1
 }

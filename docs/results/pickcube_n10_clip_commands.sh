@@ -17,7 +17,7 @@ game() {  # name preset ckpt seed extra...: report seeds, as pickcube_n10_critic
   local out=outputs/clip/games/$1
   [ -f $out/summary.json ] && return
   rm -rf $out
-  .venv/bin/magic-finetune --distill_weight=10 --policy.path=$3 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$3 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
     --num_demos=10 --eval_episodes=30 --rerun=off --progress=false --env_steps=5000 --eval_freq=2500 \
     --eval_seed=3000000 --preset=$2 --seed=$4 --critic_gradient_parts=translation_gripper "${@:5}" \
     --output_dir=$out > outputs/logs/clip_$1.log 2>&1

@@ -12,7 +12,7 @@ export OMP_NUM_THREADS=1
 step=$1 lane=$2
 B=outputs/badteacher
 L() { echo $B/learner_s$1/checkpoints/last/pretrained_model; }
-G=".venv/bin/magic-finetune --distill_weight=10 --dataset_root=outputs/datasets/pickcube_10 --dataset_repo_id=local/pickcube_10 --num_demos=10 \
+G=".venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --dataset_root=outputs/datasets/pickcube_10 --dataset_repo_id=local/pickcube_10 --num_demos=10 \
   --eval_episodes=30 --rerun=off --progress=false"
 mkdir -p outputs/logs
 run() {  # output_dir flags...: skip a finished run, restart an unfinished one

@@ -14,7 +14,7 @@ bt_game() {  # name preset ckpt seed extra...: pickcube_n10_bad_teacher_commands
   local out=$G/$1
   [ -f $out/summary.json ] && return
   rm -rf $out
-  .venv/bin/magic-finetune --policy.path=$3 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+  .venv/bin/magic-finetune --coupling_flow_steps=null --policy.path=$3 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
     --num_demos=10 --env_steps=5000 --eval_freq=2500 --eval_episodes=30 --eval_seed=3000000 --rerun=off --progress=false \
     --preset=$2 --seed=$4 "${@:5}" --output_dir=$out > outputs/logs/distill300_$1.log 2>&1
 }

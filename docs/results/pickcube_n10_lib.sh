@@ -27,7 +27,7 @@ game() {  # name eval_seed preset ckpt seed extra...: a game into $G/<name>, $GA
   local out=$G/$1
   [ -f $out/summary.json ] && return
   rm -rf $out
-  .venv/bin/magic-finetune --distill_weight=10 --policy.path=$4 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$4 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
     --num_demos=10 --eval_episodes=30 --rerun=off --progress=false --env_steps=${GAME_STEPS:-5000} --eval_freq=2500 \
     --eval_seed=$2 --preset=$3 --seed=$5 --critic_gradient_parts=translation_gripper "${@:6}" \
     --output_dir=$out > outputs/logs/${GAME_TAG:-game}_$1.log 2>&1

@@ -26,7 +26,7 @@ probe() {  # name ckpt step_m: the A/B alone, without learning (no update ever s
   local out=$G/$1
   [ -f $out/summary.json ] && return
   rm -rf $out
-  .venv/bin/magic-finetune --distill_weight=10 --policy.path=$2 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$2 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
     --num_demos=10 --eval_episodes=1 --eval_freq=0 --rerun=off --progress=false --env_steps=10000 \
     --learning_starts=100000000 --preset=A0_dir_outcome --seed=0 --critic_gradient_parts=translation_gripper \
     --teacher_lr=0 --outcome_step=$3 --output_dir=$out > outputs/logs/outcome_$1.log 2>&1
@@ -35,7 +35,7 @@ bt_game() {  # name preset ckpt seed extra...: pickcube_n10_bad_teacher_commands
   local out=$G/$1
   [ -f $out/summary.json ] && return
   rm -rf $out
-  .venv/bin/magic-finetune --distill_weight=10 --policy.path=$3 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$3 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
     --num_demos=10 --env_steps=5000 --eval_freq=2500 --eval_episodes=30 --eval_seed=3000000 --rerun=off --progress=false \
     --preset=$2 --seed=$4 "${@:5}" --output_dir=$out > outputs/logs/outcome_$1.log 2>&1
 }

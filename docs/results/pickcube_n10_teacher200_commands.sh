@@ -15,7 +15,7 @@ run() {  # name preset ckpt seed extra...
   local name=$1 preset=$2 ckpt=$3 seed=$4; shift 4
   [ -f outputs/report_teacher200/$name/summary.json ] && return
   rm -rf outputs/report_teacher200/$name
-  .venv/bin/magic-finetune --distill_weight=10 --policy.path=$ckpt --dataset_root=outputs/datasets/pickcube_200 --dataset_repo_id=local/pickcube_200 \
+  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$ckpt --dataset_root=outputs/datasets/pickcube_200 --dataset_repo_id=local/pickcube_200 \
     --num_demos=10 --env_steps=10000 --eval_freq=2500 --eval_episodes=30 --eval_seed=3000000 --rerun=off --progress=false \
     --preset=$preset --seed=$seed "$@" --output_dir=outputs/report_teacher200/$name > outputs/logs/report_$name.log 2>&1
 }

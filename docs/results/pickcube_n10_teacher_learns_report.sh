@@ -16,7 +16,7 @@ game() {  # name ckpt seed extra...
   local out=$G/$1
   [ -f $out/summary.json ] && return
   rm -rf $out
-  .venv/bin/magic-finetune --distill_weight=10 --policy.path=$2 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$2 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
     --num_demos=10 --eval_episodes=30 --rerun=off --progress=false --env_steps=5000 --eval_freq=2500 \
     --eval_seed=3000000 --preset=A0_dir --seed=$3 --critic_gradient_parts=translation_gripper \
     --teacher_direction_weight=4 "${@:4}" --output_dir=$out > outputs/logs/teacher_learns_$1.log 2>&1

@@ -123,11 +123,11 @@ class GameConfig:
     # step (segments.CRITIC_GRADIENT_PARTS: "all", "translation_gripper"); None keeps the checkpoint's own. Changing
     # it resets the coupling's margin to the new part's own random-cosine spread 1/sqrt(d) (DESIGN.md).
     critic_gradient_parts: str | None = None
-    # Muscle Euler steps the game's coupling VJP differentiates (None: the Muscle's whole unroll, whatever the
-    # offline checkpoint used). Offline one pass is the default (MagicConfig.coupling_flow_steps); the game keeps
-    # the unroll every committed game ran, since one pass is validated on demo states only (DESIGN.md "What an
-    # update costs": A0 games collapsed with either).
-    coupling_flow_steps: int | None = None
+    # Muscle Euler steps the game's coupling VJP differentiates (null: the Muscle's whole unroll, the game's default
+    # before 2026-12-22). One pass, as offline: after the coupling's warm-up the unroll's VJP was the game's largest
+    # cost, and on make demo's recipe over 3 training seeds one pass held as the unroll did (91 against 92 % at 10k)
+    # while the game ran 1.17x faster (DESIGN.md "The game's coupling VJP through one Muscle pass").
+    coupling_flow_steps: int | None = 1
     # The critic the fql actor climbs (isfm: weighs by): None = Q_task where no Teacher shapes, Q_shaped otherwise
     # (the paper); "task" or "shaped" to choose, e.g. a Teacher-guided game whose actor ignores the inherited
     # offline Q_shaped (DESIGN.md "Holding a working policy in the game").
@@ -241,7 +241,7 @@ class GameConfig:
             raise ValueError(f"--critic_gradient_parts must be one of {sorted(CRITIC_GRADIENT_PARTS)} (or unset: the "
                              f"checkpoint's own); got {self.critic_gradient_parts!r}")
         if self.coupling_flow_steps is not None and self.coupling_flow_steps < 1:
-            raise ValueError(f"--coupling_flow_steps must be >= 1 or unset (the Muscle's whole unroll); got "
+            raise ValueError(f"--coupling_flow_steps must be >= 1 or null (the Muscle's whole unroll); got "
                              f"{self.coupling_flow_steps}")
         if self.num_demos is not None and self.num_demos < 1:
             raise ValueError(f"--num_demos must be >= 1 or None; got {self.num_demos}")
