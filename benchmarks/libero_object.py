@@ -152,8 +152,10 @@ def game(args, task: int, row: str, seed: int, preset: str, data: Path, checkpoi
     from lerobot_magic.game.config import GameConfig, GameEnvConfig, PolicySource
     from lerobot_magic.game.loop import run_game
 
+    # the committed games ran the whole unroll (coupling_flow_steps null) under untagged names
     tag = ("" if args.distill_weight is None else f"_distill{args.distill_weight:g}") + \
-        ("" if args.grad_clip == "joint" else "_pm")
+        ("" if args.grad_clip == "joint" else "_pm") + \
+        ("" if args.coupling_flow_steps is None else f"_vjp{args.coupling_flow_steps}")
     out = args.magic_dir / f"game_task{task}_{row}_{preset}{tag}_s{seed}"
     if not (out / "summary.json").exists():
         start(args, out)

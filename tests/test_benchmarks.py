@@ -264,7 +264,8 @@ def test_libero_harness_freezes_a_transplanted_bad_teacher_and_shares_the_no_tea
 
 
 def test_libero_harness_passes_the_clip_to_its_games_and_keeps_their_folders_apart(tmp_path, monkeypatch):
-    """--grad_clip=per_module reaches each game's GameConfig, in a run folder of its own ("_pm"); joint keeps the old."""
+    """--grad_clip=per_module reaches each game's GameConfig, in a run folder of its own ("_pm"); joint keeps the old;
+    so does --coupling_flow_steps (null, the committed games' whole unroll, keeps the untagged folder)."""
     import libero_object
     import lerobot_magic.game.loop as loop
 
@@ -277,10 +278,15 @@ def test_libero_harness_passes_the_clip_to_its_games_and_keeps_their_folders_apa
 
     monkeypatch.setattr(loop, "run_game", fake_run_game)
     for grad_clip in ("joint", "per_module"):
-        args = libero_object.LiberoObjectConfig(distill_weight=300, grad_clip=grad_clip, magic_dir=tmp_path)
+        args = libero_object.LiberoObjectConfig(distill_weight=300, grad_clip=grad_clip, magic_dir=tmp_path,
+                                                coupling_flow_steps=None)
         libero_object.game(args, 1, "clean", 0, "A0", tmp_path / "task1_clean", tmp_path / "ckpt")
-    assert [(c.output_dir.name, c.grad_clip) for c in played] == [
-        ("game_task1_clean_A0_distill300_s0", "joint"), ("game_task1_clean_A0_distill300_pm_s0", "per_module")]
+    # the game's one-pass coupling VJP (the default) plays in a folder of its own, apart from the committed unroll's
+    libero_object.game(libero_object.LiberoObjectConfig(distill_weight=300, magic_dir=tmp_path), 1, "clean", 0, "A0",
+                       tmp_path / "task1_clean", tmp_path / "ckpt")
+    assert [(c.output_dir.name, c.grad_clip, c.coupling_flow_steps) for c in played] == [
+        ("game_task1_clean_A0_distill300_s0", "joint", None), ("game_task1_clean_A0_distill300_pm_s0", "per_module", None),
+        ("game_task1_clean_A0_distill300_vjp1_s0", "joint", 1)]
 
 
 def test_libero_harness_gather_only_reports_what_exists_and_names_what_is_missing(tmp_path):
@@ -295,7 +301,7 @@ def test_libero_harness_gather_only_reports_what_exists_and_names_what_is_missin
     (runs / "train_task0_clean_s0").mkdir()
     (runs / "train_task0_clean_s0" / "summary.json").write_text(json.dumps({"success_once": 0.9, "train_s": 5.0}))
     args = libero_object.LiberoObjectConfig(variants=["clean", "noisy_high"], presets=["A1"], gather_only=True,
-                                            work_dir=tmp_path / "raw", magic_dir=runs,
+                                            work_dir=tmp_path / "raw", magic_dir=runs, coupling_flow_steps=None,
                                             output_dir=tmp_path / "results", name="g")
     result = libero_object.run(args, "test")
     assert list(result["tasks"]["0"]) == ["clean"] and "A1" not in result["tasks"]["0"]["clean"]

@@ -19,6 +19,8 @@
 #   bash docs/results/pickcube_n10_outcome_commands.sh own2cm (one lane or two), then gather
 # and the sceptical start (A0_dir_outcome_sceptical) with the frozen 200-demo and adversarial Teachers:
 #   bash docs/results/pickcube_n10_outcome_commands.sh sceptical (one lane or two), then gather
+# Then (2026-12-22, third session) the sceptical 200-demo game at distill_weight 300 (the game's new default):
+#   bash docs/results/pickcube_n10_outcome_commands.sh pull300 (one lane)
 source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, run_queue
 C=outputs/outcome/claims G=outputs/outcome/games
 mkdir -p $C $G
@@ -48,6 +50,7 @@ job() {
     scep_t200_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_t200_s${1#scep_t200_s} ${1#scep_t200_s} --teacher_lr=0 --outcome_step=$STEP ;;
     scep_adv_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_adv_s${1#scep_adv_s} ${1#scep_adv_s} --teacher_lr=0 --outcome_step=$STEP ;;
     own2cm_s*) bt_game $1 A0_dir_outcome $(L ${1#own2cm_s}) ${1#own2cm_s} --outcome_step=0.02 ;;
+    scep300_t200_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_t200_s${1#scep300_t200_s} ${1#scep300_t200_s} --teacher_lr=0 --outcome_step=$STEP --distill_weight=300 ;;
     probe_own_*) probe $1 $(L 0) ${1#probe_own_} ;;
     probe_t200_*) probe $1 $O/ckpt_t200_s0 ${1#probe_t200_} ;;
     probe_adv_*) probe $1 $O/ckpt_adv_s0 ${1#probe_adv_} ;;
@@ -67,6 +70,7 @@ deps() {
     out_adv_s*) echo ckpt_adv_s${1#out_adv_s} ;;
     scep_t200_s*) echo ckpt_t200_s${1#scep_t200_s} ;;
     scep_adv_s*) echo ckpt_adv_s${1#scep_adv_s} ;;
+    scep300_t200_s*) echo ckpt_t200_s${1#scep300_t200_s} ;;
     probe_t200_*) echo ckpt_t200_s0 ;;
     probe_adv_*) echo ckpt_adv_s0 ;;
     learner_s*) echo c10 ;;
@@ -88,6 +92,10 @@ if [ "$1" = own2cm ]; then  # the own Teacher at the step its seed-0 probe chose
 fi
 if [ "$1" = sceptical ]; then  # beta 0 until the steered arm leads (A0_dir_outcome_sceptical), both Teachers, frozen
   run_queue scep_adv_s0 scep_t200_s0 scep_adv_s1 scep_t200_s1 scep_adv_s2 scep_t200_s2
+fi
+if [ "$1" = pull300 ]; then  # (2026-12-22, third session) the best game here (sceptical, 200-demo Teacher, 61 % at
+  # distill_weight 10) at the game's new pull 300, the unroll kept: does the stronger pull take the direction's gain?
+  run_queue c10 c200 learner_s0 teacher200_s0 ckpt_t200_s0 scep300_t200_s0 learner_s1 teacher200_s1 ckpt_t200_s1 scep300_t200_s1
 fi
 if [ "$1" = prep ]; then
   run_queue c10 cadv50 c200 learner_s0 learner_s1 learner_s2 teacher_adv_s0 teacher200_s0 ckpt_adv_s0 ckpt_t200_s0 \
