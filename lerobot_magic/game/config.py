@@ -126,7 +126,8 @@ class GameConfig:
     # Muscle Euler steps the game's coupling VJP differentiates (null: the Muscle's whole unroll, the game's default
     # before 2026-12-22). One pass, as offline: after the coupling's warm-up the unroll's VJP was the game's largest
     # cost, and on make demo's recipe over 3 training seeds one pass held as the unroll did (91 against 92 % at 10k)
-    # while the game ran 1.17x faster (DESIGN.md "make demo's game over training seeds, and the game's coupling VJP through one Muscle pass").
+    # while the game ran 1.17x faster (DESIGN.md "make demo's game over training seeds, and the game's coupling VJP
+    # through one Muscle pass").
     coupling_flow_steps: int | None = 1
     # The critic the fql actor climbs (isfm: weighs by): None = Q_task where no Teacher shapes, Q_shaped otherwise
     # (the paper); "task" or "shaped" to choose, e.g. a Teacher-guided game whose actor ignores the inherited
