@@ -50,9 +50,9 @@ class GamePresetsConfig:
     output_dir: Path = REPO_ROOT / "docs" / "results"
     results_name: str = "game_presets"
     successes_join_demos: str = "off"  # the game's own successful episodes join D_E ("frames", "decisions"), every preset
-    # the fql actor's pull towards the flow Brain, every preset (the game's default, 300, since 2026-12-22; the
-    # committed game_presets / pickcube_n10_game figures ran at 10)
-    distill_weight: float = 300.0
+    # the fql actor's pull towards the flow Brain, every preset; None: each preset's own (the direction presets' 10),
+    # else the game's default (300 since 2026-12-22; the committed game_presets / pickcube_n10_game figures ran at 10)
+    distill_weight: float | None = None
     # Muscle steps the coupling's VJP differentiates, every preset (the game's default, 1, since 2026-12-22; null: the
     # whole unroll, which every committed game_presets / pickcube_n10_game figure ran)
     coupling_flow_steps: int | None = 1
@@ -82,14 +82,16 @@ def main() -> None:
                 start = time.time()
                 data = {} if args.dataset_root is None else {"dataset_root": args.dataset_root,
                                                              "dataset_repo_id": f"local/{args.dataset_root.name}"}
+                # A value given here wins over the preset's, as a flag given to magic-finetune does.
+                pull = {} if args.distill_weight is None else {"distill_weight": args.distill_weight}
                 summary = run_game(GameConfig(
                     policy=PolicySource(path=args.checkpoint.replace("{seed}", str(seed))),
                     env=GameEnvConfig(task=args.task), **data, num_demos=args.num_demos,
                     output_dir=out, resume=resume, preset=preset, seed=seed, env_seed=100_000 + 10_000 * seed,
                     env_steps=args.env_steps, eval_episodes=args.eval_episodes, eval_freq=args.eval_freq,
                     eval_seed=args.eval_seed, save_freq=args.env_steps, log_freq=25, rerun="off", progress=False,
-                    successes_join_demos=args.successes_join_demos, distill_weight=args.distill_weight,
-                    coupling_flow_steps=args.coupling_flow_steps))
+                    successes_join_demos=args.successes_join_demos, coupling_flow_steps=args.coupling_flow_steps,
+                    **pull), given_flags=set(pull))
                 print(f"{preset} seed {seed}: {summary['success_before']} -> {summary['success_after']} "
                       f"({time.time() - start:.0f} s)", flush=True)
             runs[f"{preset}_s{seed}"] = summary

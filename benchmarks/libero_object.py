@@ -172,7 +172,7 @@ def game(args, task: int, row: str, seed: int, preset: str, data: Path, checkpoi
                             output_dir=out, resume=resume, preset=preset, seed=seed, env_seed=100_000 + 10_000 * seed,
                             env_steps=args.env_steps, eval_episodes=args.eval_episodes, eval_freq=args.eval_freq,
                             eval_seed=args.eval_seed, save_freq=args.eval_freq or args.env_steps, log_freq=25,
-                            rerun=args.rerun, progress=False, **overrides))
+                            rerun=args.rerun, progress=False, **overrides), given_flags=set(overrides))
     return json.loads((out / "summary.json").read_text())
 
 

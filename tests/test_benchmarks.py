@@ -271,8 +271,9 @@ def test_libero_harness_passes_the_clip_to_its_games_and_keeps_their_folders_apa
 
     played = []
 
-    def fake_run_game(cfg):
+    def fake_run_game(cfg, given_flags=None):
         played.append(cfg)
+        assert "distill_weight" in given_flags  # the harness's pull wins over a preset's, as a typed flag does
         cfg.output_dir.mkdir(parents=True)
         (cfg.output_dir / "summary.json").write_text("{}")
 

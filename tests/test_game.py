@@ -71,9 +71,10 @@ def test_presets_name_only_real_fields():
         assert set(preset.policy) <= policy_fields, name
         assert set(preset.game) <= game_fields, name
     assert PRESETS["A4"].game["teacher"] == "oracle" and PRESETS["A9"].game["queries"] == "dagger"
-    # the direction presets differ from A0 / A4 in the actor's Teacher term and, for beta1, the coupling only
+    # the direction presets differ from A0 / A4 in the actor's Teacher term (at the pull it was measured at) and, for
+    # beta1, the coupling only
     for name, base in (("A0_dir", "A0"), ("A0_dir_beta1", "A0"), ("A6_dir", "A6"), ("A4_dir_beta1", "A4")):
-        assert PRESETS[name].game == {**PRESETS[base].game, "teacher_direction_weight": 1.0}, name
+        assert PRESETS[name].game == {**PRESETS[base].game, "teacher_direction_weight": 1.0, "distill_weight": 10.0}, name
     assert PRESETS["A0_dir_outcome"].game == PRESETS["A0_dir"].game
     assert PRESETS["A0_dir_outcome"].policy == {**PRESETS["A0"].policy, "coupling": "outcome"}
     assert PRESETS["A0_dir_outcome_sceptical"].game == PRESETS["A0_dir"].game

@@ -15,6 +15,7 @@ from lerobot_magic.data.in_memory import InMemoryBatches
 from lerobot_magic.game.config import GameConfig
 from lerobot_magic.game.players import Players, clip_gradients, clip_groups
 from lerobot_magic.game.presets import build_configs
+from lerobot_magic.scripts.cli import flags_given, parse_config
 from lerobot_magic.game.replay import demo_transitions
 from lerobot_magic.learner.objective import (LearnerObjective, SegmentBatch, actor_loss, bootstrap_discount,
                                              coupling_beta_at, coupling_weights, critic_loss, learner_loss, segment_outcome,
@@ -520,6 +521,21 @@ def test_a_flag_the_user_gives_wins_over_the_presets_value(tiny):
     assert "given" not in resumed
     game, _, _ = build_configs(GameConfig(preset="A0", actor="bc"), policy.config)  # the preset's other values stay
     assert (game.actor, game.teacher, game.queries) == ("bc", "learned", "none")
+
+
+def test_a_flag_typed_equal_to_its_default_still_wins_over_the_preset(tiny):
+    """The direction presets pull at 10; `--distill_weight=300` (the game's default) typed beside one wins, which
+    only the command line can tell (cli.flags_given); a config built in code falls back to "differs from the default"."""
+    policy, _ = tiny
+    argv = ["--preset=A0_dir", "--distill_weight=300", "--policy.path=ck", "--env.task", "PickCube-v1"]
+    assert flags_given(argv) == {"preset", "distill_weight", "policy.path", "env.task"}
+    assert flags_given(["--config_path=run.json", "--seed=1"]) is None  # the file's fields: chosen or not, unknown
+    cfg = parse_config(GameConfig, "magic-finetune", argv)
+    game, _, description = build_configs(cfg, policy.config, flags_given(argv))
+    assert game.distill_weight == 300 and game.teacher_direction_weight == 1.0 and "given: distill_weight=300" in description
+    assert build_configs(cfg, policy.config)[0].distill_weight == 10  # no flags known: 300 is the default, so absent
+    assert build_configs(GameConfig(preset="A0_dir"), policy.config, frozenset())[0].distill_weight == 10
+    assert build_configs(GameConfig(preset="A0"), policy.config, frozenset())[0].distill_weight == 300
 
 
 def test_best_of_n_acting_picks_the_highest_q_shaped(tiny):

@@ -21,6 +21,11 @@
 #   bash docs/results/pickcube_n10_outcome_commands.sh sceptical (one lane or two), then gather
 # Then (2026-12-22, third session) the sceptical 200-demo game at distill_weight 300 (the game's new default):
 #   bash docs/results/pickcube_n10_outcome_commands.sh pull300 (one lane)
+# and (fourth session) seed 2 at 300 and the direction weight scaled with the pull (30), two lanes:
+#   bash docs/results/pickcube_n10_outcome_commands.sh pull300w30 & bash docs/results/pickcube_n10_outcome_commands.sh pull300w30 &
+# with the sceptical games of `sceptical` rerun on these rebuilt checkpoints (remove their claims), and the best of them
+# for 20 000 env steps:
+#   bash docs/results/pickcube_n10_outcome_commands.sh long & bash docs/results/pickcube_n10_outcome_commands.sh long &
 source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, run_queue
 C=outputs/outcome/claims G=outputs/outcome/games
 mkdir -p $C $G
@@ -51,6 +56,8 @@ job() {
     scep_adv_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_adv_s${1#scep_adv_s} ${1#scep_adv_s} --teacher_lr=0 --outcome_step=$STEP ;;
     own2cm_s*) bt_game $1 A0_dir_outcome $(L ${1#own2cm_s}) ${1#own2cm_s} --outcome_step=0.02 ;;
     scep300_t200_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_t200_s${1#scep300_t200_s} ${1#scep300_t200_s} --teacher_lr=0 --outcome_step=$STEP --distill_weight=300 ;;
+    long_t200_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_t200_s${1#long_t200_s} ${1#long_t200_s} --teacher_lr=0 --outcome_step=$STEP --distill_weight=10 --teacher_direction_weight=1 --env_steps=20000 --eval_freq=5000 ;;
+    scepw30_t200_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_t200_s${1#scepw30_t200_s} ${1#scepw30_t200_s} --teacher_lr=0 --outcome_step=$STEP --distill_weight=300 --teacher_direction_weight=30 ;;
     probe_own_*) probe $1 $(L 0) ${1#probe_own_} ;;
     probe_t200_*) probe $1 $O/ckpt_t200_s0 ${1#probe_t200_} ;;
     probe_adv_*) probe $1 $O/ckpt_adv_s0 ${1#probe_adv_} ;;
@@ -71,6 +78,8 @@ deps() {
     scep_t200_s*) echo ckpt_t200_s${1#scep_t200_s} ;;
     scep_adv_s*) echo ckpt_adv_s${1#scep_adv_s} ;;
     scep300_t200_s*) echo ckpt_t200_s${1#scep300_t200_s} ;;
+    long_t200_s*) echo ckpt_t200_s${1#long_t200_s} ;;
+    scepw30_t200_s*) echo ckpt_t200_s${1#scepw30_t200_s} ;;
     probe_t200_*) echo ckpt_t200_s0 ;;
     probe_adv_*) echo ckpt_adv_s0 ;;
     learner_s*) echo c10 ;;
@@ -96,6 +105,28 @@ fi
 if [ "$1" = pull300 ]; then  # (2026-12-22, third session) the best game here (sceptical, 200-demo Teacher, 61 % at
   # distill_weight 10) at the game's new pull 300, the unroll kept: does the stronger pull take the direction's gain?
   run_queue c10 c200 learner_s0 teacher200_s0 ckpt_t200_s0 scep300_t200_s0 learner_s1 teacher200_s1 ckpt_t200_s1 scep300_t200_s1
+fi
+if [ "$1" = pull300w30 ]; then  # (2026-12-22, fourth session) seed 2 at 300, and the direction's weight scaled with the
+  # pull (300 / 10 x 1 = 30: the direction keeps its share of the actor's anchor), seeds 0-2; two lanes
+  run_queue c10 c200 learner_s0 learner_s1 learner_s2 teacher200_s2 scepw30_t200_s0 scepw30_t200_s1 ckpt_t200_s2 \
+    scep300_t200_s2 scepw30_t200_s2
+fi
+if [ "$1" = long ]; then  # (fourth session) the best game here (sceptical, 200-demo Teacher, pull 10, direction 1)
+  # for 20 000 env steps, evaluated every 5000: does it keep climbing towards the 95 % target? Two lanes.
+  run_queue c10 c200 learner_s0 learner_s1 learner_s2 teacher200_s0 teacher200_s1 teacher200_s2 ckpt_t200_s0 ckpt_t200_s1 \
+    ckpt_t200_s2 long_t200_s0 long_t200_s1 long_t200_s2
+fi
+if [ "$1" = gather_pull ]; then  # (fourth session) the direction presets' pull, on the rebuilt checkpoints; and the long games
+  .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_direction_pull \
+    --h1_against="A1 (distill_weight 300)" \
+    --note="A0_dir_outcome_sceptical with each seed's frozen 200-demo Teacher (the checkpoints of pickcube_n10_bad_teacher_commands.sh rebuilt from scratch), the whole unroll, 5000 env steps, 30 report episodes from 3 000 000, --outcome_step=$STEP; A1: pickcube_n10_distill300_commands.sh's games on the same learners; commands in docs/results/pickcube_n10_outcome_commands.sh (steps pull300, pull300w30, the sceptical step's scep_t200 games rerun, long)" \
+    --runs="{\"pull 10, direction 1 (the presets' values since)\": \"$G/scep_t200_s{seed}\",
+      \"pull 300, direction 1\": \"$G/scep300_t200_s{seed}\",
+      \"pull 300, direction 30 (scaled with the pull)\": \"$G/scepw30_t200_s{seed}\",
+      \"A1 (distill_weight 300)\": \"outputs/distill300/games/A1_s{seed}\"}"
+  .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_direction_long \
+    --note="The pull-10 game of pickcube_n10_direction_pull.json for 20 000 env steps, evaluated every 5000 (30 report episodes from 3 000 000); step long of docs/results/pickcube_n10_outcome_commands.sh" \
+    --runs="{\"A0_dir_outcome_sceptical, 200-demo Teacher, pull 10, 20k env steps\": \"$G/long_t200_s{seed}\"}"
 fi
 if [ "$1" = prep ]; then
   run_queue c10 cadv50 c200 learner_s0 learner_s1 learner_s2 teacher_adv_s0 teacher200_s0 ckpt_adv_s0 ckpt_t200_s0 \

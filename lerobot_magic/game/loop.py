@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Collection
 from dataclasses import asdict
 from pathlib import Path
 
@@ -82,10 +83,11 @@ def make_segment_env(cfg: GameConfig, horizon: int, seeds: list[int] | None, wit
 
 # ---------------------------------------------------------------------------- the run
 class Game:
-    def __init__(self, cfg: GameConfig, env=None, evaluator=None):
+    def __init__(self, cfg: GameConfig, env=None, evaluator=None, given_flags: Collection[str] | None = None):
         """`env` and `evaluator` replace the ManiSkill env and `evaluate_policy` for a game on an arm
         (`robots/online.py::RobotSegmentEnv`; `evaluator(policy, pre, post, n_episodes, seed)` -> a dict
-        with success_once, success_at_end, n_episodes); `cfg.env.robot` names it."""
+        with success_once, success_at_end, n_episodes); `cfg.env.robot` names it. `given_flags`: the fields the
+        command line set (cli.flags_given), which win over the preset's values (presets.build_configs)."""
         ensure_vulkan_icd()
         # Checked before anything is written: an arm's game needs its env and its evaluation.
         if (env is None and cfg.env.robot not in (None, SIM_ARM)) or (env is not None and cfg.env.robot is None):
@@ -111,7 +113,7 @@ class Game:
         np.random.seed(cfg.seed)
 
         self.policy, self.pre, self.post = load_policy(cfg, resume_from / PRETRAINED if resume_from else None)
-        cfg, policy_config, self.preset_description = build_configs(cfg, self.policy.config)
+        cfg, policy_config, self.preset_description = build_configs(cfg, self.policy.config, given_flags)
         self.cfg = cfg
         self.policy.use_config(policy_config)
         self.players = Players(self.policy, self.pre, cfg)
@@ -500,5 +502,5 @@ def _jsonable(value):
     return value
 
 
-def run_game(cfg: GameConfig) -> dict:
-    return Game(cfg).run()
+def run_game(cfg: GameConfig, given_flags: Collection[str] | None = None) -> dict:
+    return Game(cfg, given_flags=given_flags).run()

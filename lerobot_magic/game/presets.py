@@ -8,6 +8,7 @@ The paper's list skips A8; we keep its numbering.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field, fields, replace
 
 
@@ -23,7 +24,10 @@ MAGIC_POLICY = dict(coupling="agreement", lambda_ebm=1.0, lambda_fm=1.0, teacher
 MAGIC_GAME = dict(teacher="learned", actor="fql", queries="none")
 NO_TEACHER_POLICY = dict(coupling="none")
 TRUSTED_POLICY = {**MAGIC_POLICY, "coupling": "fixed", "beta_fixed": 1.0}
-DIRECTION = dict(teacher_direction_weight=1.0)
+# The direction presets keep the distillation pull they were measured at (10): at the game's default of 300 the
+# direction (weight 1) moves the actor 30 times less, and the best of them lost 14 points of its gain (DESIGN.md
+# "The direction presets' pull").
+DIRECTION = dict(teacher_direction_weight=1.0, distill_weight=10.0)
 
 PRESETS: dict[str, Preset] = {
     "A0": Preset("full MAGIC: learned EBM+FM Teacher, gradient-agreement coupling", MAGIC_POLICY, MAGIC_GAME),
@@ -71,11 +75,13 @@ def get_preset(name: str) -> Preset:
     return PRESETS[name]
 
 
-def build_configs(game, policy_config):
+def build_configs(game, policy_config, given_flags: Collection[str] | None = None):
     """(GameConfig, MagicConfig, description) of a run: the preset's values over the given configs
     (`--preset=custom` keeps them as given). The game's N_warm becomes the policy's warm-up, since the
     game counts its own Learner updates; its actor decides which Brain acts, and how many candidates.
-    Only training knobs may change, never the architecture."""
+    Only training knobs may change, never the architecture. `given_flags` (cli.flags_given): the game fields
+    the command line set, each of which wins over the preset's value; None (a config built in code, or read
+    from a file): a field that no longer holds its default counts as given."""
     if game.preset == "custom":
         game_values, policy_values, description = {}, {}, "custom (flags as given)"
     else:
@@ -85,10 +91,15 @@ def build_configs(game, policy_config):
         unknown = sorted(set(values) - {f.name for f in fields(config)})
         if unknown:
             raise ValueError(f"preset {game.preset!r} sets {unknown}, which are not {what} fields")
-    # As with LeRobot's --policy.type, a preset sets defaults and a flag the user gives wins: a game field that
-    # no longer holds its default was given (one given equal to its default cannot be told from absent).
-    defaults = type(game)()
-    given = {k: getattr(game, k) for k, v in game_values.items() if getattr(game, k) not in (getattr(defaults, k), v)}
+    # As with LeRobot's --policy.type, a preset sets defaults and a flag the user gives wins: the flags the command
+    # line named, or else a game field that no longer holds its default (one set equal to its default then cannot
+    # be told from absent).
+    if given_flags is not None:
+        given = {k: getattr(game, k) for k in game_values if k in given_flags}
+    else:
+        defaults = type(game)()
+        given = {k: getattr(game, k) for k, v in game_values.items()
+                 if getattr(game, k) not in (getattr(defaults, k), v)}
     if given:
         description += " (given: " + ", ".join(f"{k}={v}" for k, v in given.items()) + ")"
     game = replace(game, **{k: v for k, v in game_values.items() if k not in given})

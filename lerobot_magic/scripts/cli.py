@@ -71,6 +71,15 @@ def parse_config(config_class: type[T], prog: str, argv: Sequence[str] | None = 
     return draccus.parse(config_class, args=argv, prog=prog)
 
 
+def flags_given(argv: Sequence[str] | None = None) -> frozenset[str] | None:
+    """The dotted names of the fields argv (default sys.argv[1:]) sets (`--distill_weight=300` -> "distill_weight"),
+    so that a preset can give way to exactly the flags a person typed, even one equal to its default. None where a
+    `--config_path` file sets fields too: which of them were chosen then cannot be told."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    names = frozenset(arg[2:].partition("=")[0] for arg in argv if arg.startswith("--") and len(arg) > 2)
+    return None if "config_path" in names else names
+
+
 def save_config(config, path: Path) -> Path:
     """Write the run's config (what `--config_path` reads back) atomically."""
     path = Path(path)

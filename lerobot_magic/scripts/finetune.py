@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 
 from lerobot_magic.game.config import GameConfig
-from lerobot_magic.scripts.cli import parse_config
+from lerobot_magic.scripts.cli import flags_given, parse_config
 
 
 def main() -> None:
@@ -23,7 +23,7 @@ def main() -> None:
     cfg = parse_config(GameConfig, "magic-finetune")
     from lerobot_magic.game.loop import run_game
 
-    summary = run_game(cfg)
+    summary = run_game(cfg, given_flags=flags_given())
     print(json.dumps({k: summary[k] for k in ("preset", "task", "env_steps", "success_before", "success_after",
                                                "beta", "checkpoint")}, indent=2))
 
