@@ -26,6 +26,8 @@
 # with the sceptical games of `sceptical` rerun on these rebuilt checkpoints (remove their claims), and the best of them
 # for 20 000 env steps:
 #   bash docs/results/pickcube_n10_outcome_commands.sh long & bash docs/results/pickcube_n10_outcome_commands.sh long &
+# and the preset as shipped since with the Learner's own Teacher: ... own_sceptical (one lane), ... long_own (two
+# lanes), then ... gather_pull
 source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, run_queue
 C=outputs/outcome/claims G=outputs/outcome/games
 mkdir -p $C $G
@@ -57,6 +59,8 @@ job() {
     own2cm_s*) bt_game $1 A0_dir_outcome $(L ${1#own2cm_s}) ${1#own2cm_s} --outcome_step=0.02 ;;
     scep300_t200_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_t200_s${1#scep300_t200_s} ${1#scep300_t200_s} --teacher_lr=0 --outcome_step=$STEP --distill_weight=300 ;;
     long_t200_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_t200_s${1#long_t200_s} ${1#long_t200_s} --teacher_lr=0 --outcome_step=$STEP --distill_weight=10 --teacher_direction_weight=1 --env_steps=20000 --eval_freq=5000 ;;
+    long_own_s*) bt_game $1 A0_dir_outcome_sceptical $(L ${1#long_own_s}) ${1#long_own_s} --outcome_step=$STEP --env_steps=20000 --eval_freq=5000 ;;
+    scep_own_s*) bt_game $1 A0_dir_outcome_sceptical $(L ${1#scep_own_s}) ${1#scep_own_s} --outcome_step=$STEP ;;
     scepw30_t200_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_t200_s${1#scepw30_t200_s} ${1#scepw30_t200_s} --teacher_lr=0 --outcome_step=$STEP --distill_weight=300 --teacher_direction_weight=30 ;;
     probe_own_*) probe $1 $(L 0) ${1#probe_own_} ;;
     probe_t200_*) probe $1 $O/ckpt_t200_s0 ${1#probe_t200_} ;;
@@ -79,6 +83,8 @@ deps() {
     scep_adv_s*) echo ckpt_adv_s${1#scep_adv_s} ;;
     scep300_t200_s*) echo ckpt_t200_s${1#scep300_t200_s} ;;
     long_t200_s*) echo ckpt_t200_s${1#long_t200_s} ;;
+    long_own_s*) echo learner_s${1#long_own_s} ;;
+    scep_own_s*) echo learner_s${1#scep_own_s} ;;
     scepw30_t200_s*) echo ckpt_t200_s${1#scepw30_t200_s} ;;
     probe_t200_*) echo ckpt_t200_s0 ;;
     probe_adv_*) echo ckpt_adv_s0 ;;
@@ -116,6 +122,13 @@ if [ "$1" = long ]; then  # (fourth session) the best game here (sceptical, 200-
   run_queue c10 c200 learner_s0 learner_s1 learner_s2 teacher200_s0 teacher200_s1 teacher200_s2 ckpt_t200_s0 ckpt_t200_s1 \
     ckpt_t200_s2 long_t200_s0 long_t200_s1 long_t200_s2
 fi
+if [ "$1" = own_sceptical ]; then  # (fourth session) the preset as shipped now (pull 10) with the Learner's own
+  # 10-demo Teacher, training: the from-10-demos setting itself
+  run_queue c10 learner_s0 learner_s1 learner_s2 scep_own_s0 scep_own_s1 scep_own_s2
+fi
+if [ "$1" = long_own ]; then  # (fourth session) the same for 20 000 env steps; seeds 0-1 (the session's time)
+  run_queue c10 learner_s0 learner_s1 long_own_s0 long_own_s1
+fi
 if [ "$1" = gather_pull ]; then  # (fourth session) the direction presets' pull, on the rebuilt checkpoints; and the long games
   .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_direction_pull \
     --h1_against="A1 (distill_weight 300)" \
@@ -127,6 +140,14 @@ if [ "$1" = gather_pull ]; then  # (fourth session) the direction presets' pull,
   .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_direction_long \
     --note="The pull-10 game of pickcube_n10_direction_pull.json for 20 000 env steps, evaluated every 5000 (30 report episodes from 3 000 000); step long of docs/results/pickcube_n10_outcome_commands.sh" \
     --runs="{\"A0_dir_outcome_sceptical, 200-demo Teacher, pull 10, 20k env steps\": \"$G/long_t200_s{seed}\"}"
+  .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_direction_own \
+    --h1_against="A1 (distill_weight 300)" \
+    --note="A0_dir_outcome_sceptical as shipped since (distill_weight 10) with each seed's own 10-demo Teacher, training, on the rebuilt 10-demo Learners; 5000 env steps, 30 report episodes from 3 000 000, --outcome_step=$STEP; step own_sceptical of docs/results/pickcube_n10_outcome_commands.sh" \
+    --runs="{\"A0_dir_outcome_sceptical, own 10-demo Teacher\": \"$G/scep_own_s{seed}\",
+      \"A1 (distill_weight 300)\": \"outputs/distill300/games/A1_s{seed}\"}"
+  .venv/bin/python benchmarks/gather_games.py --seeds='[0,1]' --name=pickcube_n10_direction_own_long \
+    --note="The own-Teacher game of pickcube_n10_direction_own.json for 20 000 env steps, evaluated every 5000 (30 report episodes from 3 000 000), seeds 0-1; step long_own of docs/results/pickcube_n10_outcome_commands.sh" \
+    --runs="{\"A0_dir_outcome_sceptical, own 10-demo Teacher, 20k env steps\": \"$G/long_own_s{seed}\"}"
 fi
 if [ "$1" = prep ]; then
   run_queue c10 cadv50 c200 learner_s0 learner_s1 learner_s2 teacher_adv_s0 teacher200_s0 ckpt_adv_s0 ckpt_t200_s0 \
