@@ -12,6 +12,8 @@
 #   bash docs/results/make_demo_seeds_commands.sh run & bash docs/results/make_demo_seeds_commands.sh run &
 #   bash docs/results/make_demo_seeds_commands.sh onepass & bash docs/results/make_demo_seeds_commands.sh onepass &
 #   bash docs/results/make_demo_seeds_commands.sh gather
+# Then (fourth session, step `direction`, two lanes) the shipped direction preset (A0_dir_outcome_sceptical, which pulls
+# at 10 since) from seed 2002's checkpoint, where A0 at 10 fell to 0 %, at its pull of 10 and at 300; the one-pass VJP.
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue (OMP_NUM_THREADS=1 per lane)
 OUT=outputs/make_demo_seeds C=outputs/make_demo_seeds/claims
 mkdir -p $OUT $C
@@ -32,16 +34,25 @@ job() {
         --dataset_repo_id=local/pickcube_state --preset=A0 --seed=$s --env_steps=10000 --eval_episodes=30 \
         --eval_seed=3000000 --eval_freq=2500 --rerun=off --progress=false --distill_weight=$w $extra \
         --output_dir=$OUT/$1 > outputs/logs/make_demo_seeds_$1.log 2>&1 ;;
+    d*_s*) local w=${1%%_s*} s=${1#*_s}; w=${w#d}  # d10_s2002: the shipped direction preset at pull 10 (or 300)
+      [ -f $OUT/$1/summary.json ] && return
+      rm -rf $OUT/$1
+      .venv/bin/magic-finetune --policy.path=$(CK $s) --env.task=PickCube-v1 --dataset_root=datasets/pickcube_state \
+        --dataset_repo_id=local/pickcube_state --preset=A0_dir_outcome_sceptical --seed=$s --env_steps=10000 --eval_episodes=30 \
+        --eval_seed=3000000 --eval_freq=2500 --rerun=off --progress=false --distill_weight=$w \
+        --output_dir=$OUT/$1 > outputs/logs/make_demo_seeds_$1.log 2>&1 ;;
   esac
 }
 deps() {
   case $1 in
-    g*_s*) echo train_s${1#*_s} ;;
+    g*_s*|d*_s*) echo train_s${1#*_s} ;;
   esac
 }
 case $1 in
   run) run_queue train_s2001 train_s2002 g300_s2001 g300_s2002 train_s2003 g10_s2001 g10_s2002 g300_s2003 g10_s2003 ;;
   onepass) run_queue g300p1_s2001 g300p1_s2002 g300p1_s2003 ;;
+  # (fourth session) the direction presets pull at 10 now: do they hold a working policy where A0 at 10 fell (seed 2002)?
+  direction) run_queue train_s2002 d10_s2002 d300_s2002 ;;
   gather) .venv/bin/python - $OUT docs/results/make_demo_seeds.json <<'PY'
 import json, statistics, sys
 out, path = sys.argv[1], sys.argv[2]
