@@ -13,7 +13,8 @@
 #   bash docs/results/make_demo_seeds_commands.sh onepass & bash docs/results/make_demo_seeds_commands.sh onepass &
 #   bash docs/results/make_demo_seeds_commands.sh gather
 # Then (fourth session, step `direction`, two lanes) the shipped direction preset (A0_dir_outcome_sceptical, which pulls
-# at 10 since) from seed 2002's checkpoint, where A0 at 10 fell to 0 %, at its pull of 10 and at 300; the one-pass VJP.
+# at 10 since) from seed 2002's checkpoint, where A0 at 10 fell to 0 %, at its pull of 10 and at 300; the one-pass VJP;
+# then `gather_direction`.
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue (OMP_NUM_THREADS=1 per lane)
 OUT=outputs/make_demo_seeds C=outputs/make_demo_seeds/claims
 mkdir -p $OUT $C
@@ -53,6 +54,11 @@ case $1 in
   onepass) run_queue g300p1_s2001 g300p1_s2002 g300p1_s2003 ;;
   # (fourth session) the direction presets pull at 10 now: do they hold a working policy where A0 at 10 fell (seed 2002)?
   direction) run_queue train_s2002 d10_s2002 d300_s2002 ;;
+  gather_direction) .venv/bin/python benchmarks/gather_games.py --seeds='[2002]' --name=make_demo_seeds_direction \
+    --note="make demo's recipe, training seed 2002's checkpoint (the one where A0 at distill_weight 10 fell to 0 %), 10 000 env steps, 30 report episodes from 3 000 000; the direction preset with the one-pass VJP (the default), A0 at 300 with one pass (g300p1), A0 at 10 with the whole unroll (g10, make_demo_seeds.json's); one seed; step direction of docs/results/make_demo_seeds_commands.sh" \
+    --runs="{\"A0_dir_outcome_sceptical, pull 10 (its preset's)\": \"$OUT/d10_s{seed}\",
+      \"A0_dir_outcome_sceptical, pull 300\": \"$OUT/d300_s{seed}\",
+      \"A0, pull 300\": \"$OUT/g300p1_s{seed}\", \"A0, pull 10 (unroll)\": \"$OUT/g10_s{seed}\"}" ;;
   gather) .venv/bin/python - $OUT docs/results/make_demo_seeds.json <<'PY'
 import json, statistics, sys
 out, path = sys.argv[1], sys.argv[2]
