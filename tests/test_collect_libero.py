@@ -133,6 +133,8 @@ def test_bad_arguments_are_refused_before_anything_is_built(libero_meshes, tmp_p
         collect_libero_object(10, 1, tmp_path / "x")
     with pytest.raises(ValueError, match="Unknown teacher variant 'sloppy'"):
         collect_libero_object(0, 1, tmp_path / "x", variant="sloppy")
+    with pytest.raises(ValueError, match="'perturbed' records the expert's intended command"):
+        collect_libero_object(0, 1, tmp_path / "x", variant="perturbed")
     with pytest.raises(ValueError, match="num_demos"):
         collect_libero_object(0, 0, tmp_path / "x")
     (tmp_path / "exists").mkdir()

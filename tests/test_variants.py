@@ -8,7 +8,7 @@ from lerobot_magic.data.collection import CollectionPlan, collect_demos
 from lerobot_magic.data.recorder import read_collection_info
 from lerobot_magic.envs.maniskill import ObservationAdapter, make_maniskill_env
 from lerobot_magic.experts.base import make_expert
-from lerobot_magic.experts.variants import VARIANTS, VariantExpert, make_variant_expert, teacher_variant
+from lerobot_magic.experts.variants import VARIANTS, TeacherVariant, VariantExpert, make_variant_expert, teacher_variant
 
 TASK = "PickCube-v1"
 STEPS = 100
@@ -42,12 +42,14 @@ def variant(name: str, variant_seed: int = 0) -> VariantExpert:
 
 
 def test_presets_are_data():
-    assert set(VARIANTS) == {"clean", "noisy_low", "noisy_high", "suboptimal", "adversarial"}
+    assert set(VARIANTS) == {"clean", "noisy_low", "noisy_high", "suboptimal", "adversarial", "perturbed"}
     assert VARIANTS["clean"].is_clean and not VARIANTS["noisy_low"].is_clean
     assert VARIANTS["noisy_high"].position_noise > VARIANTS["noisy_low"].position_noise
     assert VARIANTS["adversarial"].keep_failed and VARIANTS["adversarial"].decoy
     with pytest.raises(ValueError, match="Unknown teacher variant 'sloppy'"):
         teacher_variant("sloppy")
+    with pytest.raises(ValueError, match="records must be 'executed' or 'intended'; got 'both'"):
+        TeacherVariant("odd", records="both")
     # The clean variant is the expert itself: clean demos stay bit-identical to the plain expert's.
     base = make_expert(TASK)
     assert make_variant_expert(base, "clean", 0, STEPS) is base
@@ -73,6 +75,33 @@ def test_suboptimal_detours_but_still_succeeds(env):
     # Detours lengthen the path the TCP travels.
     path = lambda tcp: np.linalg.norm(np.diff(tcp, axis=0), axis=-1).sum()  # noqa: E731
     assert path(slow_tcp) > 1.1 * path(clean_tcp)
+
+
+def test_perturbed_execution_records_the_experts_own_correction(env):
+    """DART: the arm is pushed off the expert's path, and each step records what the expert itself commands from
+    the state it was pushed to, not the detoured command that ran."""
+    expert, twin = variant("perturbed"), make_expert(TASK)  # twin: a clean expert reading the same states
+    env.reset(seed=2)
+    expert.reset()
+    twin.reset()
+    expert.seed([2])
+    gaps = []
+    success = False
+    for _ in range(STEPS):
+        executed = expert.act(env)
+        recorded = expert.recorded(executed)
+        torch.testing.assert_close(recorded, twin.act(env))
+        gaps.append(float(np.linalg.norm((executed - recorded)[0, :3].numpy())))
+        _, _, _, _, info = env.step(executed)
+        success |= bool(info["success"][0])
+    gaps = np.array(gaps)
+    assert success, "the expert still does the task under the pushes"
+    assert (gaps > 0.01).sum() >= 5, "some executed commands were pushed centimetres off the recorded ones"
+    assert (gaps == 0).sum() >= 20, "outside the detours the two are the same command"
+    # The clean preset records what it executes.
+    clean = make_expert(TASK)
+    action = torch.zeros(1, 7)
+    assert clean.recorded(action) is action and variant("suboptimal").recorded(action) is action
 
 
 def test_adversarial_heads_for_a_decoy(env):

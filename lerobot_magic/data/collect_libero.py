@@ -207,6 +207,9 @@ def collect_libero_object(task_id: int, num_demos: int, root: str | Path, repo_i
     variant = teacher_variant(variant) if isinstance(variant, str) else variant
     if not isinstance(variant, TeacherVariant):
         raise TypeError(f"variant must be a TeacherVariant preset name or a TeacherVariant; got {variant!r}")
+    if variant.records != "executed":
+        raise ValueError(f"variant {variant.name!r} records the expert's intended command (DART); the LIBERO "
+                         "collection records what ran, so it supports only variants with records='executed'")
     root = Path(root).resolve()
     if root.exists():
         raise FileExistsError(f"Output dataset root {str(root)!r} already exists; remove it or choose another output")

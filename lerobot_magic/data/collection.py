@@ -180,7 +180,8 @@ def rollout_batch(env, obs, adapter, expert, max_steps: int, hold_steps: int, ke
         obs, _, _, _, info = env.step(action)
         success = info["success"].cpu().numpy().astype(bool).reshape(n)
         dense = env.unwrapped.compute_normalized_dense_reward(obs=obs, action=action, info=info)
-        steps.append({**observation, ACTION: action.cpu().numpy().astype(np.float32), NEXT_SUCCESS: success,
+        recorded = expert.recorded(action)
+        steps.append({**observation, ACTION: recorded.cpu().numpy().astype(np.float32), NEXT_SUCCESS: success,
                       NEXT_DENSE_REWARD: dense.cpu().numpy().astype(np.float32).reshape(n, 1)})
         success_streak = np.where(success, success_streak + 1, 0)
         finished = active & (success_streak > hold_steps)

@@ -64,6 +64,11 @@ class Expert(abc.ABC):
         """Seed per-episode randomness after a reset with `seeds` (scripted experts have none; the
         teacher variants of `variants.py` do)."""
 
+    def recorded(self, executed: torch.Tensor) -> torch.Tensor:
+        """The action a demo records for the step whose executed action is `executed`: the same, except
+        for a variant that perturbs execution and records the expert's own command (`records="intended"`)."""
+        return executed
+
     def base_frame(self, env) -> ObservationAdapter:
         """The adapter's world -> base mapping, so expert and dataset agree on frames by construction."""
         return ObservationAdapter(env, self.task, "state")

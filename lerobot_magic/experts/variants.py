@@ -13,6 +13,10 @@ did and every task gets every variant without task-specific code:
   adversarial  from a random moment on, the TCP heads for a decoy point (a wrong goal) instead of where
                the expert would go, carrying whatever it holds; such episodes mostly fail, so the preset
                keeps failed episodes (flagged by next.success in the dataset).
+  perturbed    not an imperfect teacher but perturbed execution (DART, Laskey et al. 2017): the arm runs
+               the suboptimal preset's detours, while the demo records what the expert commanded at each
+               state it was pushed to (`records="intended"`). The demos then visit states off the expert's
+               own path, each labelled with the expert's correction from there.
 
 Collect them with `--hold-steps 0`: a noisy arm never comes to rest, and most tasks count success only
 with the robot static. Randomness comes from one torch generator seeded by (variant seed, first episode seed of the batch), so an
@@ -46,6 +50,11 @@ class TeacherVariant:
     decoy_start: tuple[float, float] = (0.15, 0.45)  # when, as a fraction of the task's step budget
     decoy_distance: tuple[float, float] = (0.15, 0.30)  # m, horizontal distance of the decoy from the TCP
     keep_failed: bool = False  # record episodes that do not succeed (collection default for this preset)
+    records: str = "executed"  # the action a demo records: "executed" (degraded) or "intended" (the expert's own)
+
+    def __post_init__(self):
+        if self.records not in ("executed", "intended"):
+            raise ValueError(f"TeacherVariant {self.name!r}: records must be 'executed' or 'intended'; got {self.records!r}")
 
     @property
     def is_clean(self) -> bool:
@@ -64,6 +73,7 @@ VARIANTS: dict[str, TeacherVariant] = {
         TeacherVariant("suboptimal", detour_prob=0.03, detour_size=0.06, detour_steps=12,
                        hesitation_prob=0.04, hesitation_steps=(3, 8)),
         TeacherVariant("adversarial", decoy=True, keep_failed=True),
+        TeacherVariant("perturbed", detour_prob=0.015, detour_size=0.04, detour_steps=8, records="intended"),
     )
 }
 
@@ -86,6 +96,10 @@ class VariantExpert(Expert):
         self.max_episode_steps = max_episode_steps
         self.generator: torch.Generator | None = None
         self._state: dict[str, torch.Tensor] | None = None
+        self._intended: torch.Tensor | None = None  # the base expert's command at the last act()
+
+    def recorded(self, executed: torch.Tensor) -> torch.Tensor:
+        return self._intended if self.variant.records == "intended" else executed
 
     def seed(self, seeds: list[int], device=None) -> None:
         self.generator = torch.Generator(device=device or "cpu")
@@ -127,6 +141,7 @@ class VariantExpert(Expert):
             self._state = self._fresh(n, device)
         st, v, g = self._state, self.variant, self.generator
         command = self.base.act(env)
+        self._intended = command
         tcp = se3.pose_from_pos_quat(self.base_frame(env).to_base_pose(u.agent.tcp_pose.raw_pose))
         target = se3.make_pose(se3.euler_xyz_to_matrix(command[:, 3:6].double()), command[:, :3].double())
         gripper = command[:, 6].double()

@@ -1,0 +1,61 @@
+#!/bin/bash
+# issue 10, 2026-12-23: the bad-Teacher target's second half, "with D_E from noisy_high". The adversarial half is
+# pickcube_n10_bad_teacher_commands.sh and pickcube_n10_outcome_commands.sh (sceptical outcome coupling 0.94x A1,
+# beta = 1 0.54x). Here the Teacher is trained on 50 noisy_high demos (1 cm / 0.1 rad pose noise on every executed
+# command, the previous command re-sent with probability 0.2; success-filtered, --hold_steps=0), transplanted into
+# each training seed's clean translation-invariant 10-demo Learner and frozen, exactly as the adversarial Teacher was.
+# Couplings: the outcome trial (posterior and sceptical start), beta = 1 fixed, and A1 (no Teacher) rerun beside
+# them on the same checkpoints. Two lanes share one queue, from the repository root (copy this file and the lib
+# first if you will edit the tree while it runs):
+#   bash docs/results/pickcube_n10_noisy_teacher_commands.sh report & bash docs/results/pickcube_n10_noisy_teacher_commands.sh report &
+#   bash docs/results/pickcube_n10_noisy_teacher_commands.sh gather
+source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, run_queue
+C=outputs/noisy_teacher/claims G=outputs/noisy_teacher/games
+mkdir -p $C $G
+STEP=0.04  # --outcome_step, the game's default (chosen by the outcome file's probes, which read no evaluation seed)
+bt_game() {  # name preset ckpt seed extra...: pickcube_n10_outcome_commands.sh's bt_game, into $G
+  local out=$G/$1
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$3 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+    --num_demos=10 --env_steps=5000 --eval_freq=2500 --eval_episodes=30 --eval_seed=3000000 --rerun=off --progress=false \
+    --preset=$2 --seed=$4 "${@:5}" --output_dir=$out > outputs/logs/noisy_$1.log 2>&1
+}
+job() {
+  local s=${1##*_s}
+  case $1 in
+    c10) collect pickcube_10 10 ;;
+    cnh50) collect pickcube_nh50 50 --variant=noisy_high --hold_steps=0 ;;
+    learner_s*) train $O/$1 $D/pickcube_10 10 $s ;;
+    teacher_nh_s*) train $O/$1 $D/pickcube_nh50 50 $s ;;
+    ckpt_nh_s*) transplant $s $O/teacher_nh_s$s nh ;;
+    A1_s*) bt_game $1 A1 $(L $s) $s ;;
+    scep_nh_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_nh_s$s $s --teacher_lr=0 --outcome_step=$STEP ;;
+    out_nh_s*) bt_game $1 A0_dir_outcome $O/ckpt_nh_s$s $s --teacher_lr=0 --outcome_step=$STEP ;;
+    beta1_nh_s*) bt_game $1 A0_dir_beta1 $O/ckpt_nh_s$s $s --teacher_lr=0 ;;
+  esac
+}
+deps() {
+  local s=${1##*_s}
+  case $1 in
+    learner_s*) echo c10 ;;
+    teacher_nh_s*) echo cnh50 ;;
+    ckpt_nh_s*) echo learner_s$s teacher_nh_s$s ;;
+    A1_s*) echo learner_s$s ;;
+    scep_nh_s*|out_nh_s*|beta1_nh_s*) echo ckpt_nh_s$s ;;
+  esac
+}
+if [ "$1" = report ]; then
+  run_queue c10 cnh50 learner_s0 teacher_nh_s0 learner_s1 teacher_nh_s1 learner_s2 teacher_nh_s2 \
+    ckpt_nh_s0 ckpt_nh_s1 ckpt_nh_s2 \
+    scep_nh_s0 beta1_nh_s0 A1_s0 out_nh_s0 scep_nh_s1 beta1_nh_s1 A1_s1 out_nh_s1 \
+    scep_nh_s2 beta1_nh_s2 A1_s2 out_nh_s2
+fi
+if [ "$1" = gather ]; then
+  .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_noisy_teacher --h1_against=A1 \
+    --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10, --outcome_step=$STEP; each training seed's clean translation-invariant 10-demo Learner (pickcube_n10_bad_teacher_commands.sh's, rebuilt) with its Teacher replaced by one trained with the same flags and seed on 50 noisy_high demos (success-filtered, --hold_steps=0) and frozen (--teacher_lr=0); A1 rerun on the same Learners; commands in docs/results/pickcube_n10_noisy_teacher_commands.sh." \
+    --runs="{\"A1\": \"$G/A1_s{seed}\",
+      \"A0_dir_outcome_sceptical, noisy_high Teacher\": \"$G/scep_nh_s{seed}\",
+      \"A0_dir_outcome, noisy_high Teacher\": \"$G/out_nh_s{seed}\",
+      \"A0_dir_beta1, noisy_high Teacher\": \"$G/beta1_nh_s{seed}\"}"
+fi
