@@ -27,7 +27,7 @@
 # for 20 000 env steps:
 #   bash docs/results/pickcube_n10_outcome_commands.sh long & bash docs/results/pickcube_n10_outcome_commands.sh long &
 # and the preset as shipped since with the Learner's own Teacher: ... own_sceptical (one lane), ... long_own (two
-# lanes), then ... gather_pull
+# lanes), then ... gather_pull; (2026-12-23) seed 2 of long_own: ... long_own2, then ... gather_long_own2
 source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, run_queue
 C=outputs/outcome/claims G=outputs/outcome/games
 mkdir -p $C $G
@@ -128,6 +128,14 @@ if [ "$1" = own_sceptical ]; then  # (fourth session) the preset as shipped now 
 fi
 if [ "$1" = long_own ]; then  # (fourth session) the same for 20 000 env steps; seeds 0-1 (the session's time)
   run_queue c10 learner_s0 learner_s1 long_own_s0 long_own_s1
+fi
+if [ "$1" = long_own2 ]; then  # (2026-12-23) seed 2 of long_own, then gather_long_own2
+  run_queue c10 learner_s2 long_own_s2
+fi
+if [ "$1" = gather_long_own2 ]; then
+  .venv/bin/python benchmarks/gather_games.py --seeds='[2]' --name=pickcube_n10_direction_own_long_s2 \
+    --note="Seed 2 of pickcube_n10_direction_own_long.json (seeds 0-1), run in a later session on the same rebuilt Learner (its start, 43 %, is the seed's start in pickcube_n10_direction_own.json); step long_own2 of docs/results/pickcube_n10_outcome_commands.sh" \
+    --runs="{\"A0_dir_outcome_sceptical, own 10-demo Teacher, 20k env steps\": \"$G/long_own_s{seed}\"}"
 fi
 if [ "$1" = gather_pull ]; then  # (fourth session) the direction presets' pull, on the rebuilt checkpoints; and the long games
   .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_direction_pull \
