@@ -32,6 +32,15 @@ game() {  # name eval_seed preset ckpt seed extra...: a game into $G/<name>, $GA
     --eval_seed=$2 --preset=$3 --seed=$5 --critic_gradient_parts=translation_gripper "${@:6}" \
     --output_dir=$out > outputs/logs/${GAME_TAG:-game}_$1.log 2>&1
 }
+bt_game() {  # name preset ckpt seed extra...: pickcube_n10_bad_teacher_commands.sh's run() (the whole chart, 5000 env
+  # steps, 30 report episodes from 3e6) into $G/<name>, its log tagged $GAME_TAG
+  local out=$G/$1
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$3 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+    --num_demos=10 --env_steps=5000 --eval_freq=2500 --eval_episodes=30 --eval_seed=3000000 --rerun=off --progress=false \
+    --preset=$2 --seed=$4 "${@:5}" --output_dir=$out > outputs/logs/${GAME_TAG:-game}_$1.log 2>&1
+}
 run_queue() {  # job...: each lane claims the next unclaimed job (mkdir is atomic); deps come earlier in the list
   mkdir -p $C
   for j in "$@"; do

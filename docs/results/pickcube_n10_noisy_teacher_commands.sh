@@ -9,18 +9,11 @@
 # first if you will edit the tree while it runs):
 #   bash docs/results/pickcube_n10_noisy_teacher_commands.sh report & bash docs/results/pickcube_n10_noisy_teacher_commands.sh report &
 #   bash docs/results/pickcube_n10_noisy_teacher_commands.sh gather
-source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, run_queue
+source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, bt_game, run_queue
 C=outputs/noisy_teacher/claims G=outputs/noisy_teacher/games
 mkdir -p $C $G
 STEP=0.04  # --outcome_step, the game's default (chosen by the outcome file's probes, which read no evaluation seed)
-bt_game() {  # name preset ckpt seed extra...: pickcube_n10_outcome_commands.sh's bt_game, into $G
-  local out=$G/$1
-  [ -f $out/summary.json ] && return
-  rm -rf $out
-  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$3 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
-    --num_demos=10 --env_steps=5000 --eval_freq=2500 --eval_episodes=30 --eval_seed=3000000 --rerun=off --progress=false \
-    --preset=$2 --seed=$4 "${@:5}" --output_dir=$out > outputs/logs/noisy_$1.log 2>&1
-}
+GAME_TAG=noisy  # bt_game (the lib) logs to outputs/logs/noisy_<name>.log
 job() {
   local s=${1##*_s}
   case $1 in

@@ -28,7 +28,7 @@
 #   bash docs/results/pickcube_n10_outcome_commands.sh long & bash docs/results/pickcube_n10_outcome_commands.sh long &
 # and the preset as shipped since with the Learner's own Teacher: ... own_sceptical (one lane), ... long_own (two
 # lanes), then ... gather_pull; (2026-12-23) seed 2 of long_own: ... long_own2, then ... gather_long_own2
-source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, run_queue
+source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, game, bt_game, run_queue
 C=outputs/outcome/claims G=outputs/outcome/games
 mkdir -p $C $G
 probe() {  # name ckpt step_m: the A/B alone, without learning (no update ever starts): the arms' success rates
@@ -40,14 +40,7 @@ probe() {  # name ckpt step_m: the A/B alone, without learning (no update ever s
     --learning_starts=100000000 --preset=A0_dir_outcome --seed=0 --critic_gradient_parts=translation_gripper \
     --teacher_lr=0 --outcome_step=$3 --output_dir=$out > outputs/logs/outcome_$1.log 2>&1
 }
-bt_game() {  # name preset ckpt seed extra...: pickcube_n10_bad_teacher_commands.sh's run(), into $G
-  local out=$G/$1
-  [ -f $out/summary.json ] && return
-  rm -rf $out
-  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$3 --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
-    --num_demos=10 --env_steps=5000 --eval_freq=2500 --eval_episodes=30 --eval_seed=3000000 --rerun=off --progress=false \
-    --preset=$2 --seed=$4 "${@:5}" --output_dir=$out > outputs/logs/outcome_$1.log 2>&1
-}
+GAME_TAG=outcome  # bt_game (the lib) logs to outputs/logs/outcome_<name>.log
 STEP=${OUTCOME_STEP:-0.04}  # metres (the game's default since); chosen by the probe step on seed 0 (DESIGN.md "An outcome coupling")
 job() {
   case $1 in
