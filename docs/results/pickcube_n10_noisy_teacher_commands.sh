@@ -8,6 +8,8 @@
 # them on the same checkpoints. Two lanes share one queue, from the repository root (copy this file and the lib
 # first if you will edit the tree while it runs):
 #   bash docs/results/pickcube_n10_noisy_teacher_commands.sh report & bash docs/results/pickcube_n10_noisy_teacher_commands.sh report &
+#   bash docs/results/pickcube_n10_noisy_teacher_commands.sh adversarial (one lane or two: the adversarial Teacher's
+#     sceptical games again on these Learners, beside this A1; the earlier rows ran on builds that started at 34 %)
 #   bash docs/results/pickcube_n10_noisy_teacher_commands.sh gather
 source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, bt_game, run_queue
 C=outputs/noisy_teacher/claims G=outputs/noisy_teacher/games
@@ -19,6 +21,10 @@ job() {
   case $1 in
     c10) collect pickcube_10 10 ;;
     cnh50) collect pickcube_nh50 50 --variant=noisy_high --hold_steps=0 ;;
+    cadv50) collect pickcube_adv50 50 --variant=adversarial --hold_steps=0 ;;
+    teacher_adv_s*) train $O/$1 $D/pickcube_adv50 50 $s ;;
+    ckpt_adv_s*) transplant $s $O/teacher_adv_s$s adv ;;
+    scep_adv_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_adv_s$s $s --teacher_lr=0 --outcome_step=$STEP ;;
     learner_s*) train $O/$1 $D/pickcube_10 10 $s ;;
     teacher_nh_s*) train $O/$1 $D/pickcube_nh50 50 $s ;;
     ckpt_nh_s*) transplant $s $O/teacher_nh_s$s nh ;;
@@ -33,6 +39,9 @@ deps() {
   case $1 in
     learner_s*) echo c10 ;;
     teacher_nh_s*) echo cnh50 ;;
+    teacher_adv_s*) echo cadv50 ;;
+    ckpt_adv_s*) echo learner_s$s teacher_adv_s$s ;;
+    scep_adv_s*) echo ckpt_adv_s$s ;;
     ckpt_nh_s*) echo learner_s$s teacher_nh_s$s ;;
     A1_s*) echo learner_s$s ;;
     scep_nh_s*|out_nh_s*|beta1_nh_s*) echo ckpt_nh_s$s ;;
@@ -43,6 +52,10 @@ if [ "$1" = report ]; then
     ckpt_nh_s0 ckpt_nh_s1 ckpt_nh_s2 \
     scep_nh_s0 beta1_nh_s0 A1_s0 out_nh_s0 scep_nh_s1 beta1_nh_s1 A1_s1 out_nh_s1 \
     scep_nh_s2 beta1_nh_s2 A1_s2 out_nh_s2
+fi
+if [ "$1" = adversarial ]; then  # the adversarial Teacher's sceptical games again, on these Learners beside this A1
+  run_queue c10 cadv50 learner_s0 learner_s1 learner_s2 teacher_adv_s0 teacher_adv_s1 teacher_adv_s2 \
+    ckpt_adv_s0 ckpt_adv_s1 ckpt_adv_s2 scep_adv_s0 scep_adv_s1 scep_adv_s2
 fi
 if [ "$1" = gather ]; then
   .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_noisy_teacher --h1_against=A1 \
