@@ -59,10 +59,11 @@ if [ "$1" = adversarial ]; then  # the adversarial Teacher's sceptical games aga
 fi
 if [ "$1" = gather ]; then
   .venv/bin/python benchmarks/gather_games.py --seeds='[0,1,2]' --name=pickcube_n10_noisy_teacher --h1_against=A1 \
-    --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10, --outcome_step=$STEP; each training seed's clean translation-invariant 10-demo Learner (pickcube_n10_bad_teacher_commands.sh's, rebuilt) with its Teacher replaced by one trained with the same flags and seed on 50 noisy_high demos (success-filtered, --hold_steps=0) and frozen (--teacher_lr=0); A1 rerun on the same Learners; commands in docs/results/pickcube_n10_noisy_teacher_commands.sh." \
+    --note="Report seeds 3 000 000..., 30 episodes, 5000 env steps, distill_weight 10, --outcome_step=$STEP; each training seed's clean translation-invariant 10-demo Learner (pickcube_n10_bad_teacher_commands.sh's, rebuilt) with its Teacher replaced by one trained with the same flags and seed on 50 noisy_high demos (success-filtered, --hold_steps=0) and frozen (--teacher_lr=0), or by one trained on 50 adversarial demos (step adversarial); A1 rerun on the same Learners; commands in docs/results/pickcube_n10_noisy_teacher_commands.sh." \
     --runs="{\"A0_dir_outcome_sceptical, noisy_high Teacher\": \"$G/scep_nh_s{seed}\",
       \"A0_dir_outcome, noisy_high Teacher\": \"$G/out_nh_s{seed}\",
       \"A0_dir_beta1, noisy_high Teacher\": \"$G/beta1_nh_s{seed}\",
+      \"A0_dir_outcome_sceptical, adversarial Teacher (this session)\": \"$G/scep_adv_s{seed}\",
       \"A1\": \"$G/A1_s{seed}\"}" \
     --earlier='{"docs/results/pickcube_n10_outcome.json": ["A0_dir_outcome_sceptical, adversarial Teacher", "A0_dir_outcome, adversarial Teacher"], "docs/results/pickcube_n10_bad_teacher.json": ["A0_dir_beta1, adversarial Teacher", "A1"]}'
 fi
