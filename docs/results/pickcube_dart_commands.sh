@@ -14,7 +14,7 @@
 # queue, from the repository root (copy this file and the lib first if you will edit the tree while it runs):
 #   bash docs/results/pickcube_dart_commands.sh report [& bash docs/results/pickcube_dart_commands.sh report &]
 #   bash docs/results/pickcube_dart_commands.sh gather
-source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue, OMP_NUM_THREADS=1
+source docs/results/pickcube_n10_lib.sh  # waitfor, bt_game, run_queue, OMP_NUM_THREADS=1
 C=outputs/dart/claims G=outputs/dart/games
 mkdir -p $C $G
 P=outputs/dart/pert10_s
@@ -25,14 +25,11 @@ train() {  # out dataset seed eval_seed
     --task=PickCube-v1 --eval_episodes=50 --eval_seed=$4 --progress=false --policy.absolute_xy=false \
     '--policy.state_columns=[7,8]' > outputs/logs/dart_$(basename $1).log 2>&1
 }
-dart_game() {  # name preset seed extra...: pickcube_n10_outcome_commands.sh's bt_game with the perturbed demos as D_E
-  local out=$G/$1 s=$3
-  [ -f $out/summary.json ] && return
-  rm -rf $out
-  .venv/bin/magic-finetune --coupling_flow_steps=null --distill_weight=10 --policy.path=$P$s/checkpoints/last/pretrained_model \
-    --dataset_root=$D/pickcube_pert10 --dataset_repo_id=local/pickcube_pert10 --num_demos=10 --rerun=off --progress=false \
-    --env_steps=5000 --eval_freq=2500 --eval_episodes=30 --eval_seed=3000000 --preset=$2 --seed=$s "${@:4}" \
-    --output_dir=$out > outputs/logs/dart_$1.log 2>&1
+GAME_TAG=dart
+dart_game() {  # name preset seed extra...: the lib's bt_game from the seed's perturbed-demo Learner, D_E = those demos
+  # (a flag given twice: the last one wins)
+  bt_game $1 $2 $P$3/checkpoints/last/pretrained_model $3 --dataset_root=$D/pickcube_pert10 \
+    --dataset_repo_id=local/pickcube_pert10 "${@:4}"
 }
 job() {
   local s=${1##*_s}
