@@ -59,7 +59,6 @@ if [ "$1" = gather ]; then
   .venv/bin/python - <<'PY'
 import json, pathlib, statistics
 runs = [json.loads(pathlib.Path(f"outputs/dart/pert10_s{s}/summary.json").read_text()) for s in (0, 1, 2)]
-clean = json.loads(pathlib.Path("docs/results/pickcube_relxy_demo_curve.json").read_text())
 probe = json.loads(pathlib.Path("outputs/dart/games/probe_own_0.04_s0/summary.json").read_text())["outcome_trial"]
 tune = {name: json.loads(pathlib.Path(f"outputs/dart/{name}_tune_s0/summary.json").read_text())["success_once"]
         for name in ("pert5cm10", "pertsmall10") if pathlib.Path(f"outputs/dart/{name}_tune_s0/summary.json").exists()}
