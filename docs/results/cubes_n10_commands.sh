@@ -10,6 +10,11 @@
 #   bash docs/results/cubes_n10_commands.sh run & bash docs/results/cubes_n10_commands.sh run &
 #   bash docs/results/cubes_n10_commands.sh stack & bash docs/results/cubes_n10_commands.sh stack &
 #   bash docs/results/cubes_n10_commands.sh gather
+# The issue's StackCube figure, the gain over 50 000 env steps (2026-12-23): A0 and A1 from seed 0's 100-demo checkpoint
+# at the game's defaults (distill_weight 300, the coupling's VJP through one Muscle pass, the checkpoint's critic
+# gradient parts), 30 report episodes every 10 000 env steps; seeds 1 and 2 follow in the same queue:
+#   bash docs/results/cubes_n10_commands.sh stack_long & bash docs/results/cubes_n10_commands.sh stack_long &
+#   bash docs/results/cubes_n10_commands.sh gather_long
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue (its O, D, collect, game are PickCube's and unused here)
 C=outputs/cubes_n10/claims G=outputs/cubes_n10/games
 mkdir -p $C $G
@@ -40,8 +45,18 @@ play() {  # t preset seed
     --progress=false --env_steps=${GAME_STEPS:-5000} --eval_freq=2500 --eval_seed=3000000 --preset=$2 --seed=$3 \
     --critic_gradient_parts=translation_gripper --output_dir=$out > outputs/logs/cubes_$1_$2_s$3.log 2>&1
 }
+play_long() {  # preset seed: $LONG_STEPS (50 000) env steps at the game's defaults
+  local out=$G/stack_long_$1_s$2
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  .venv/bin/magic-finetune --policy.path=$(learner stack $2)/checkpoints/last/pretrained_model --env.task=StackCube-v1 \
+    --dataset_root=$D/stack_100 --dataset_repo_id=local/stack_100 --num_demos=100 --eval_episodes=30 --rerun=off \
+    --progress=false --env_steps=${LONG_STEPS:-50000} --eval_freq=10000 --eval_seed=3000000 --preset=$1 --seed=$2 \
+    --output_dir=$out > outputs/logs/cubes_stack_long_$1_s$2.log 2>&1
+}
 job() {
   case $1 in
+    G_*) play_long $(echo $1 | cut -d_ -f2) $(echo $1 | cut -d_ -f3) ;;
     c_*) collect_demos ${1#c_} ;;
     l_*) train_learner $(echo $1 | cut -d_ -f2) $(echo $1 | cut -d_ -f3) ;;
     g_*) play $(echo $1 | cut -d_ -f2) $(echo $1 | cut -d_ -f3) $(echo $1 | cut -d_ -f4) ;;
@@ -51,6 +66,7 @@ deps() {
   case $1 in
     l_*) echo c_$(echo $1 | cut -d_ -f2) ;;
     g_*) echo l_$(echo $1 | cut -d_ -f2)_$(echo $1 | cut -d_ -f4) ;;
+    G_*) echo l_stack_$(echo $1 | cut -d_ -f3) ;;
   esac
 }
 if [ "$1" = run ]; then
@@ -61,6 +77,14 @@ fi
 if [ "$1" = stack ]; then  # seed 0 first (one lane), then seeds 1 and 2 (two lanes)
   run_queue c_stack l_stack_0 g_stack_A0_0 g_stack_A1_0 l_stack_1 l_stack_2 g_stack_A0_1 g_stack_A1_1 g_stack_A0_2 \
     g_stack_A1_2
+fi
+if [ "$1" = stack_long ]; then  # seed 0's A0 and A1 side by side, then seeds 1 and 2
+  run_queue c_stack l_stack_0 G_A0_0 G_A1_0 l_stack_1 l_stack_2 G_A0_1 G_A1_1 G_A0_2 G_A1_2
+fi
+if [ "$1" = gather_long ]; then
+  .venv/bin/python benchmarks/gather_games.py --seeds="${STACK_SEEDS:-[0,1,2]}" --name=stackcube_n100_game_50k --h1_against=A1 \
+    --note="StackCube-v1, 100 clean demos, the default representation (3000 offline steps); the game's defaults; report seeds 3 000 000..., 30 episodes every 10 000 of ${LONG_STEPS:-50000} env steps; commands in docs/results/cubes_n10_commands.sh (stack_long)." \
+    --runs="{\"A0\": \"$G/stack_long_A0_s{seed}\", \"A1\": \"$G/stack_long_A1_s{seed}\"}"
 fi
 if [ "$1" = gather ]; then
   for t in push pull; do
