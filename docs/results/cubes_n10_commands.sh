@@ -14,7 +14,10 @@
 # at the game's defaults (distill_weight 300, the coupling's VJP through one Muscle pass, the checkpoint's critic
 # gradient parts), 30 report episodes every 10 000 env steps; seeds 1 and 2 follow in the same queue:
 #   bash docs/results/cubes_n10_commands.sh stack_long & bash docs/results/cubes_n10_commands.sh stack_long &
-#   bash docs/results/cubes_n10_commands.sh gather_long
+#   STACK_SEEDS='[0,1]' bash docs/results/cubes_n10_commands.sh gather_long   (the seeds run so far)
+# The offline StackCube checkpoints rebuilt for those games reached less than the 2026-12-21 builds; the same seeds
+# trained at the full-batch update settings (before 19956e7's cheaper update) side by side:
+#   bash docs/results/cubes_n10_commands.sh stack_full_batch   (SEEDS='0 1 2' by default), then ... gather_stack_offline
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue (its O, D, collect, game are PickCube's and unused here)
 C=outputs/cubes_n10/claims G=outputs/cubes_n10/games
 mkdir -p $C $G
@@ -44,6 +47,15 @@ play() {  # t preset seed
     --eval_episodes=30 --rerun=off \
     --progress=false --env_steps=${GAME_STEPS:-5000} --eval_freq=2500 --eval_seed=3000000 --preset=$2 --seed=$3 \
     --critic_gradient_parts=translation_gripper --output_dir=$out > outputs/logs/cubes_$1_$2_s$3.log 2>&1
+}
+train_full_batch() {  # seed: train_learner's StackCube run at the full-batch update settings
+  local out=outputs/cubes_n10/learner_stack_full_s$1
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  .venv/bin/magic-train --dataset_root=$D/stack_100 --num_demos=100 --output_dir=$out --steps=3000 --num_threads=1 \
+    --seed=$1 --task=StackCube-v1 --eval_episodes=50 --eval_seed=3000000 --progress=false \
+    --policy.teacher_batch_size=null --policy.distill_batch_size=null --policy.coupling_flow_steps=null \
+    > outputs/logs/train_cubes_stack_full_s$1.log 2>&1
 }
 play_long() {  # preset seed: $LONG_STEPS (50 000) env steps at the game's defaults
   local out=$G/stack_long_$1_s$2
@@ -85,6 +97,31 @@ if [ "$1" = gather_long ]; then
   .venv/bin/python benchmarks/gather_games.py --seeds="${STACK_SEEDS:-[0,1,2]}" --name=stackcube_n100_game_50k --h1_against=A1 \
     --note="StackCube-v1, 100 clean demos, the default representation (3000 offline steps); the game's defaults; report seeds 3 000 000..., 30 episodes every 10 000 of ${LONG_STEPS:-50000} env steps; commands in docs/results/cubes_n10_commands.sh (stack_long)." \
     --runs="{\"A0\": \"$G/stack_long_A0_s{seed}\", \"A1\": \"$G/stack_long_A1_s{seed}\"}"
+fi
+if [ "$1" = stack_full_batch ]; then
+  for seed in ${SEEDS:-0 1 2}; do train_full_batch $seed; done
+fi
+if [ "$1" = gather_stack_offline ]; then
+  .venv/bin/python - <<'PY'
+import json, pathlib, statistics
+rows = {}
+for label, pattern in (("cheaper update (the default since 19956e7)", "learner_stack_s*"),
+                       ("full-batch update", "learner_stack_full_s*")):
+    runs = sorted(pathlib.Path("outputs/cubes_n10").glob(f"{pattern}/summary.json"))
+    got = [json.loads(r.read_text()) for r in runs]
+    rows[label] = {"seeds": [int(r.parent.name.rsplit("_s", 1)[1]) for r in runs], "train_s": [g["train_s"] for g in got]}
+    for key in ("success_once", "success_at_end"):
+        v = [g[key] for g in got]
+        rows[label][key] = {"mean": statistics.mean(v), "std": statistics.pstdev(v), "per_seed": v}
+    print(f"{label}: success_once {rows[label]['success_once']['per_seed']}, at_end {rows[label]['success_at_end']['per_seed']}")
+out = {"what": "StackCube-v1, 100 clean demos (collection seed 0), magic-train 3000 steps, 1 thread, the default "
+               "representation, 50 report seeds 3 000 000...; the full-batch row adds --policy.teacher_batch_size=null "
+               "--policy.distill_batch_size=null --policy.coupling_flow_steps=null",
+       "command": "bash docs/results/cubes_n10_commands.sh stack_long (its l_stack_* jobs), stack_full_batch, "
+                  "gather_stack_offline", "rows": rows,
+       "earlier": "docs/results/cubes_offline.json (2026-12-21, before 19956e7): 88 / 84 / 74 % on seeds 0-2"}
+pathlib.Path("docs/results/stackcube_offline_update.json").write_text(json.dumps(out, indent=2))
+PY
 fi
 if [ "$1" = gather ]; then
   for t in push pull; do
