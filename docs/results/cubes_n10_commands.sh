@@ -29,14 +29,15 @@ collect_demos() {  # t: clean demos (collection seed 0)
     --output=$D/${1}_$n --repo_id=local/${1}_$n --progress=false > outputs/logs/collect_${1}_$n.log 2>&1
 }
 learner() { echo outputs/cubes_n10/learner_$1_s$2; }
-train_learner() {  # t seed: the offline checkpoint, evaluated on the 50 report seeds
-  local out=$(learner $1 $2) n=$(demos_of $1) representation=(--policy.absolute_xy=false '--policy.state_columns=[7,8]')
+train_learner() {  # t seed [out extra...]: the offline checkpoint (into out, by default learner t seed), evaluated on the
+  # 50 report seeds; extra flags go to magic-train
+  local out=${3:-$(learner $1 $2)} n=$(demos_of $1) representation=(--policy.absolute_xy=false '--policy.state_columns=[7,8]')
   [ $1 = stack ] && representation=()  # the default, as stackcube_demo_curve.json
   [ -f $out/summary.json ] && return
   rm -rf $out
   .venv/bin/magic-train --dataset_root=$D/${1}_$n --num_demos=$n --output_dir=$out --steps=3000 --num_threads=1 \
     --seed=$2 --task=$(task_of $1) --eval_episodes=50 --eval_seed=3000000 --progress=false \
-    "${representation[@]}" > outputs/logs/train_cubes_$1_s$2.log 2>&1
+    "${representation[@]}" "${@:4}" > outputs/logs/train_cubes_${out##*/learner_}.log 2>&1
 }
 play() {  # t preset seed
   local out=$G/$1_$2_s$3
@@ -49,13 +50,8 @@ play() {  # t preset seed
     --critic_gradient_parts=translation_gripper --output_dir=$out > outputs/logs/cubes_$1_$2_s$3.log 2>&1
 }
 train_full_batch() {  # seed: train_learner's StackCube run at the full-batch update settings
-  local out=outputs/cubes_n10/learner_stack_full_s$1
-  [ -f $out/summary.json ] && return
-  rm -rf $out
-  .venv/bin/magic-train --dataset_root=$D/stack_100 --num_demos=100 --output_dir=$out --steps=3000 --num_threads=1 \
-    --seed=$1 --task=StackCube-v1 --eval_episodes=50 --eval_seed=3000000 --progress=false \
-    --policy.teacher_batch_size=null --policy.distill_batch_size=null --policy.coupling_flow_steps=null \
-    > outputs/logs/train_cubes_stack_full_s$1.log 2>&1
+  train_learner stack $1 outputs/cubes_n10/learner_stack_full_s$1 --policy.teacher_batch_size=null \
+    --policy.distill_batch_size=null --policy.coupling_flow_steps=null
 }
 play_long() {  # preset seed: $LONG_STEPS (50 000) env steps at the game's defaults
   local out=$G/stack_long_$1_s$2
