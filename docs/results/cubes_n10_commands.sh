@@ -14,10 +14,13 @@
 # at the game's defaults (distill_weight 300, the coupling's VJP through one Muscle pass, the checkpoint's critic
 # gradient parts), 30 report episodes every 10 000 env steps; seeds 1 and 2 follow in the same queue:
 #   bash docs/results/cubes_n10_commands.sh stack_long & bash docs/results/cubes_n10_commands.sh stack_long &
-#   STACK_SEEDS='[0,1]' bash docs/results/cubes_n10_commands.sh gather_long   (the seeds run so far)
+#   bash docs/results/cubes_n10_commands.sh gather_long   (seeds 0-2; STACK_SEEDS='[0,1]' for a subset)
 # The offline StackCube checkpoints rebuilt for those games reached less than the 2026-12-21 builds; the same seeds
 # trained at the full-batch update settings (before 19956e7's cheaper update) side by side:
 #   bash docs/results/cubes_n10_commands.sh stack_full_batch   (SEEDS='0 1 2' by default), then ... gather_stack_offline
+# The same two settings at equal wall clock (300 s of training per seed, one core each, both lanes at once), which is
+# what the cheaper update was chosen for (PickCube's pickcube_{cheap,full}_update_demo_curve.json):
+#   bash docs/results/cubes_n10_commands.sh stack_budget cheap & bash docs/results/cubes_n10_commands.sh stack_budget full &
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue (its O, D, collect, game are PickCube's and unused here)
 C=outputs/cubes_n10/claims G=outputs/cubes_n10/games
 mkdir -p $C $G
@@ -96,6 +99,13 @@ if [ "$1" = gather_long ]; then
 fi
 if [ "$1" = stack_full_batch ]; then
   for seed in ${SEEDS:-0 1 2}; do train_full_batch $seed; done
+fi
+if [ "$1" = stack_budget ]; then  # $2 cheap | full: 300 s of training per seed, one core each; run both lanes at once
+  flags='[]'
+  [ "$2" = full ] && flags='[--policy.teacher_batch_size=null,--policy.distill_batch_size=null,--policy.coupling_flow_steps=null]'
+  .venv/bin/python benchmarks/demo_curve.py --dataset_root=$D/stack_100 --task=StackCube-v1 --num_demos='[100]' \
+    --seeds='[0,1,2]' --steps=null --budget_s=300 --num_threads=1 --eval_episodes=50 --eval_seed=3000000 \
+    --name=stackcube_${2}_update --magic_args="$flags" > outputs/logs/stack_budget_$2.log 2>&1
 fi
 if [ "$1" = gather_stack_offline ]; then
   .venv/bin/python - <<'PY'
