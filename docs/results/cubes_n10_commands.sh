@@ -21,6 +21,9 @@
 # The same two settings at equal wall clock (300 s of training per seed, one core each, both lanes at once), which is
 # what the cheaper update was chosen for (PickCube's pickcube_{cheap,full}_update_demo_curve.json):
 #   bash docs/results/cubes_n10_commands.sh stack_budget cheap & bash docs/results/cubes_n10_commands.sh stack_budget full &
+# Is the coupling too sceptical on StackCube (beta 0.06)? A0_beta1 (beta = 1 everywhere) from the same checkpoints:
+#   bash docs/results/cubes_n10_commands.sh stack_beta1 0 & bash docs/results/cubes_n10_commands.sh stack_beta1 1 &
+#   bash docs/results/cubes_n10_commands.sh gather_beta1   (BETA1_SEEDS='[0,1]' by default)
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue (its O, D, collect, game are PickCube's and unused here)
 C=outputs/cubes_n10/claims G=outputs/cubes_n10/games
 mkdir -p $C $G
@@ -96,6 +99,14 @@ if [ "$1" = gather_long ]; then
   .venv/bin/python benchmarks/gather_games.py --seeds="${STACK_SEEDS:-[0,1,2]}" --name=stackcube_n100_game_50k --h1_against=A1 \
     --note="StackCube-v1, 100 clean demos, the default representation (3000 offline steps); the game's defaults; report seeds 3 000 000..., 30 episodes every 10 000 of ${LONG_STEPS:-50000} env steps; commands in docs/results/cubes_n10_commands.sh (stack_long)." \
     --runs="{\"A0\": \"$G/stack_long_A0_s{seed}\", \"A1\": \"$G/stack_long_A1_s{seed}\"}"
+fi
+if [ "$1" = stack_beta1 ]; then  # $2 seed: A0_beta1 (the Teacher's reward trusted everywhere) over the same 50 000 steps
+  play_long A0_beta1 $2
+fi
+if [ "$1" = gather_beta1 ]; then
+  .venv/bin/python benchmarks/gather_games.py --seeds="${BETA1_SEEDS:-[0,1]}" --name=stackcube_n100_game_50k_beta1 --h1_against=A1 \
+    --note="StackCube-v1 as stackcube_n100_game_50k (the same checkpoints, evaluation seeds and game defaults), with A0_beta1: beta = 1 at every state; commands in docs/results/cubes_n10_commands.sh (stack_beta1)." \
+    --runs="{\"A0_beta1\": \"$G/stack_long_A0_beta1_s{seed}\", \"A0\": \"$G/stack_long_A0_s{seed}\", \"A1\": \"$G/stack_long_A1_s{seed}\"}"
 fi
 if [ "$1" = stack_full_batch ]; then
   for seed in ${SEEDS:-0 1 2}; do train_full_batch $seed; done
