@@ -55,9 +55,11 @@ play() {  # t preset seed
     --progress=false --env_steps=${GAME_STEPS:-5000} --eval_freq=2500 --eval_seed=3000000 --preset=$2 --seed=$3 \
     --critic_gradient_parts=translation_gripper --output_dir=$out > outputs/logs/cubes_$1_$2_s$3.log 2>&1
 }
+# The offline update's settings before 19956e7's cheaper update: the Teacher and the distillation on every row, the
+# coupling's VJP through the whole Muscle unroll
+FULL_BATCH=(--policy.teacher_batch_size=null --policy.distill_batch_size=null --policy.coupling_flow_steps=null)
 train_full_batch() {  # seed: train_learner's StackCube run at the full-batch update settings
-  train_learner stack $1 outputs/cubes_n10/learner_stack_full_s$1 --policy.teacher_batch_size=null \
-    --policy.distill_batch_size=null --policy.coupling_flow_steps=null
+  train_learner stack $1 outputs/cubes_n10/learner_stack_full_s$1 "${FULL_BATCH[@]}"
 }
 play_long() {  # preset seed: $LONG_STEPS (50 000) env steps at the game's defaults
   local out=$G/stack_long_$1_s$2
@@ -112,8 +114,11 @@ if [ "$1" = stack_full_batch ]; then
   for seed in ${SEEDS:-0 1 2}; do train_full_batch $seed; done
 fi
 if [ "$1" = stack_budget ]; then  # $2 cheap | full: 300 s of training per seed, one core each; run both lanes at once
-  flags='[]'
-  [ "$2" = full ] && flags='[--policy.teacher_batch_size=null,--policy.distill_batch_size=null,--policy.coupling_flow_steps=null]'
+  case "$2" in
+    cheap) flags='[]' ;;
+    full) flags="[$(IFS=,; echo "${FULL_BATCH[*]}")]" ;;
+    *) echo "stack_budget takes cheap or full; got '$2'" >&2; exit 2 ;;
+  esac
   .venv/bin/python benchmarks/demo_curve.py --dataset_root=$D/stack_100 --task=StackCube-v1 --num_demos='[100]' \
     --seeds='[0,1,2]' --steps=null --budget_s=300 --num_threads=1 --eval_episodes=50 --eval_seed=3000000 \
     --name=stackcube_${2}_update --magic_args="$flags" > outputs/logs/stack_budget_$2.log 2>&1
