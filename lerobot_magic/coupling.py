@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
@@ -122,10 +123,10 @@ def probability_greater(successes_a: int, episodes_a: int, successes_b: int, epi
 
 @dataclass
 class OutcomeTrial:
-    """The outcome coupling's evidence: a per-episode A/B of following the Teacher. Episodes alternate, per
-    sub-env, between acting with the subgoal stepped along the Teacher's pulled-back direction ("steered") and
-    acting as the Learner would ("plain"); beta is the posterior probability that the steered episodes succeed
-    more often. Unlike Eq. 2 it reads no critic: it asks the environment whether the Teacher's direction helps."""
+    """The outcome coupling's evidence: a per-episode A/B of following the Teacher. Each sub-env's episodes are
+    either acted with the subgoal stepped along the Teacher's pulled-back direction ("steered") or as the Learner
+    would ("plain"), alternately or by Thompson sampling (`draw_steered`); beta is the posterior probability that
+    the steered episodes succeed more often. Unlike Eq. 2 it reads no critic: it asks the environment whether the Teacher's direction helps."""
 
     successes: list[int] = field(default_factory=lambda: [0, 0])  # [plain, steered]
     episodes: list[int] = field(default_factory=lambda: [0, 0])
@@ -139,6 +140,13 @@ class OutcomeTrial:
         if min(self.episodes) == 0:
             return None
         return probability_greater(self.successes[1], self.episodes[1], self.successes[0], self.episodes[0])
+
+    def draw_steered(self, rng: np.random.Generator) -> bool:
+        """Thompson sampling: one draw from each arm's posterior Beta(1 + successes, 1 + failures), steer if the
+        steered arm's is higher. So the next episode is steered with probability P(p_steered > p_plain), the
+        posterior beta() reads: a Teacher the trial finds worse is followed in ever fewer episodes."""
+        p_plain, p_steered = (rng.beta(1 + s, 1 + n - s) for s, n in zip(self.successes, self.episodes))
+        return bool(p_steered > p_plain)
 
     def state_dict(self) -> dict:
         return {"successes": list(self.successes), "episodes": list(self.episodes)}

@@ -92,6 +92,19 @@ def test_outcome_coupling_reads_the_trial_and_falls_back_to_beta_0():
     assert copy.beta() == beta
 
 
+def test_thompson_allocation_steers_with_the_posterior_probability():
+    import numpy as np
+
+    from lerobot_magic.coupling import OutcomeTrial, probability_greater
+
+    trial = OutcomeTrial(successes=[9, 3], episodes=[20, 18])  # [plain, steered]: the Teacher's arm behind
+    rng = np.random.default_rng(0)
+    steered = np.mean([trial.draw_steered(rng) for _ in range(20_000)])
+    assert steered == pytest.approx(probability_greater(3, 18, 9, 20), abs=0.01) and steered < 0.1
+    fresh = OutcomeTrial()  # no evidence: a fair coin
+    assert np.mean([fresh.draw_steered(rng) for _ in range(20_000)]) == pytest.approx(0.5, abs=0.01)
+
+
 def test_sceptical_outcome_coupling_is_zero_until_the_steered_arm_leads():
     from lerobot_magic.coupling import outcome
 

@@ -145,8 +145,22 @@ def test_outcome_coupling_steers_every_other_episode_along_the_teachers_directio
     players.follow_trial(success=np.array([False, False]), done=np.array([True, True]))  # sub-env 0 had succeeded
     assert players.trial.episodes == [1, 1] and players.trial.successes == [1, 0]
     assert players.steered_episodes(2).tolist() == [True, False] and policy.outcome_beta < 0.5
+    # Thompson allocation: each finished episode's next arm is drawn from the evidence, steered with P(p_s > p_p).
+    players.cfg.outcome_allocation = "thompson"
+    players.trial.load_state_dict({"successes": [120, 2], "episodes": [200, 40]})  # the Teacher's arm far behind
+    arms = []
+    for _ in range(10):
+        players.follow_trial(success=np.array([False, False]), done=np.array([True, True]))
+        arms += players.steered_episodes(2).tolist()
+    assert players.trial.episodes == [201 + arms[:-2].count(False), 41 + arms[:-2].count(True)]
+    assert sum(arms) <= 1  # P(p_steered > p_plain) stays below 1e-6 on this evidence: the plain arm, nearly always
+    saved = players.state_dict()["trial"]
+    players.load_state_dict({**players.state_dict(), "trial": saved})
+    assert players.steered_episodes(2).tolist() == saved["episode_steered"]  # resumed on the arms it was given
     with pytest.raises(ValueError, match="outcome_step"):
         tiny_game(tmp_path, preset="A0_dir_outcome", outcome_step=0.0).validate()
+    with pytest.raises(ValueError, match="outcome_allocation"):
+        tiny_game(tmp_path, preset="A0_dir_outcome", outcome_allocation="coin").validate()
 
 
 def hold_segment(obs: dict) -> np.ndarray:

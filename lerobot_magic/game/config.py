@@ -20,6 +20,7 @@ SUCCESS_JOINS = ("off", "frames", "decisions")  # how the game's own successful 
 ONLINE_ROWS = ("decisions", "frames")  # which steps of the game's own episodes start online-buffer rows
 GRAD_CLIPS = ("joint", "per_module")  # what grad_clip_norm bounds: one norm over the Learner, or one per module
 RERUN_MODES = ("spawn", "save", "off")
+OUTCOME_ALLOCATIONS = ("alternate", "thompson")  # how the outcome coupling's A/B gives episodes their arm
 SIM_ARM = "so100_sim"  # --env.robot: ManiSkill's SO-100 behind the SO-101 follower's interface (robots/so101/sim.py)
 
 
@@ -111,6 +112,11 @@ class GameConfig:
     # pulled back at it; beta = P(those episodes succeed more often than the others). Evaluation never steers. 4 cm told
     # a 200-demo Teacher from an adversarial one on PickCube where 2 cm did not (seed 0's probe, DESIGN.md).
     outcome_step: float = 0.04
+    # How the A/B gives a sub-env's next episode an arm: "alternate" (both arms the same number of episodes and the
+    # same stretches of a game in which the Learner changes) or "thompson" (steered with probability P(p_steered >
+    # p_plain), one draw from each arm's posterior: a Teacher the trial finds worse steers ever fewer training
+    # episodes, whose data the Learner then learns from; DESIGN.md "Thompson allocation").
+    outcome_allocation: str = "alternate"
     # fql actor: pull of the one-step policy towards the flow Brain (FQL's alpha). 300 is FQL's value for OGBench's
     # cube tasks; at 10 (its locomotion value, the default before 2026-12-22) the actor climbed the critic's errors
     # and make demo's games fell from 85 % to 5-45 % by 5k env steps (DESIGN.md "The distillation pull on PickCube").
@@ -256,6 +262,9 @@ class GameConfig:
         if self.outcome_step <= 0:
             raise ValueError(f"--outcome_step (metres along the Teacher's direction in the steered episodes) must be "
                              f"> 0; got {self.outcome_step}")
+        if self.outcome_allocation not in OUTCOME_ALLOCATIONS:
+            raise ValueError(f"--outcome_allocation must be one of {list(OUTCOME_ALLOCATIONS)}; got "
+                             f"{self.outcome_allocation!r}")
         if self.alpha <= 0:
             raise ValueError(f"--alpha (entropy temperature) must be > 0 (Proposition 1); got {self.alpha}")
         if self.teacher_steps < 1 and self.teacher == "learned":

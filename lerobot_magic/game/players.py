@@ -120,6 +120,8 @@ class Players:
             self.trial = OutcomeTrial()
         self.episodes_begun: np.ndarray | None = None
         self.episode_succeeded: np.ndarray | None = None
+        self.episode_steered: np.ndarray | None = None  # per sub-env, the arm of its current episode
+        self.arm_rng = np.random.default_rng([cfg.seed, 1])  # Thompson allocation's draws, a stream of their own
 
     # ------------------------------------------------------------------ observations
     def policy_obs(self, rows: dict[str, Tensor], prefix: str = "obs/") -> dict[str, Tensor]:
@@ -166,12 +168,20 @@ class Players:
         return torch.cat([g[..., :3] + step, g[..., 3:]], -1)
 
     def steered_episodes(self, num_envs: int) -> np.ndarray:
-        """Per sub-env, whether its current episode is in the steered arm: episodes alternate, sub-envs start
-        on alternate arms, so the arms get the same number of episodes and the same stretches of the game."""
+        """Per sub-env, whether its current episode is in the steered arm. "alternate": sub-envs start on
+        alternate arms and each flips at every episode, so the arms get the same number of episodes and the same
+        stretches of the game; "thompson": each episode's arm is drawn from the evidence at its start."""
         if self.episodes_begun is None:
             self.episodes_begun = np.zeros(num_envs, dtype=np.int64)
             self.episode_succeeded = np.zeros(num_envs, dtype=bool)
-        return (self.episodes_begun + np.arange(num_envs)) % 2 == 1
+            self.episode_steered = np.array([self.next_arm(i) for i in range(num_envs)], dtype=bool)
+        return self.episode_steered.copy()
+
+    def next_arm(self, env_index: int) -> bool:
+        """The arm of sub-env `env_index`'s next episode (its episodes_begun already counts the one before)."""
+        if self.cfg.outcome_allocation == "thompson":
+            return self.trial.draw_steered(self.arm_rng)
+        return bool((self.episodes_begun[env_index] + env_index) % 2 == 1)
 
     def follow_trial(self, success: np.ndarray, done: np.ndarray) -> None:
         """After a segment: `success` (N,) whether it reached success at any step, `done` (N,) whether its episode
@@ -181,11 +191,12 @@ class Players:
         self.episode_succeeded |= success
         if not done.any():
             return  # no new evidence: beta stands
-        arms = self.steered_episodes(len(done))
-        for i in np.flatnonzero(done):
-            self.trial.record(bool(arms[i]), bool(self.episode_succeeded[i]))
+        for i in np.flatnonzero(done):  # all the evidence first, then the next arms are given from it
+            self.trial.record(bool(self.episode_steered[i]), bool(self.episode_succeeded[i]))
             self.episodes_begun[i] += 1
             self.episode_succeeded[i] = False
+        for i in np.flatnonzero(done):
+            self.episode_steered[i] = self.next_arm(i)
         self.policy.outcome_beta = self.trial.beta()
 
     def assess(self, decision: Decision, tau_executed: Tensor, tau_expert: Tensor | None) -> dict[str, Tensor]:
@@ -288,10 +299,12 @@ class Players:
                 "learner_sched": self.learner_sched.state_dict(), "teacher_sched": self.teacher_sched.state_dict(),
                 "task_critic_opt": self.task_critic_opt.state_dict(), "updates": self.updates,
                 "task_critic_updates": self.task_critic_updates,
-                # The episode in progress is not resumed (the env resets), but the arms keep alternating.
-                "trial": None if self.trial is None else {**self.trial.state_dict(),
-                                                          "episodes_begun": None if self.episodes_begun is None
-                                                          else self.episodes_begun.tolist()}}
+                # The episode in progress is not resumed (the env resets); its sub-env starts the next on the arm
+                # it was given, and Thompson's draws go on from where they were.
+                "trial": None if self.trial is None else {
+                    **self.trial.state_dict(), "arm_rng": self.arm_rng.bit_generator.state,
+                    "episodes_begun": None if self.episodes_begun is None else self.episodes_begun.tolist(),
+                    "episode_steered": None if self.episode_steered is None else self.episode_steered.tolist()}}
 
     def load_state_dict(self, state: dict) -> None:
         self.learner_opt.load_state_dict(state["learner_opt"])
@@ -308,4 +321,9 @@ class Players:
             if begun is not None:
                 self.episodes_begun = np.asarray(begun, dtype=np.int64)
                 self.episode_succeeded = np.zeros(len(self.episodes_begun), dtype=bool)
+                steered = state["trial"].get("episode_steered")  # checkpoints before Thompson allocation: alternation
+                self.episode_steered = (np.asarray(steered, dtype=bool) if steered is not None else
+                                        (self.episodes_begun + np.arange(len(begun))) % 2 == 1)
+            if "arm_rng" in state["trial"]:
+                self.arm_rng.bit_generator.state = state["trial"]["arm_rng"]
             self.policy.outcome_beta = self.trial.beta()
