@@ -23,6 +23,31 @@ transplant() {  # seed teacher_dir name: the seed's learner with another checkpo
   [ -d $O/ckpt_$3_s$1 ] || .venv/bin/python benchmarks/transplant_teacher.py --learner=$(L $1) \
     --teacher=$2/checkpoints/last/pretrained_model --output=$O/ckpt_$3_s$1 > outputs/logs/transplant_$3_s$1.log 2>&1
 }
+build_job() {  # the builds the bad-Teacher files share: the datasets, the 10-demo Learners, the 50-demo Teachers of the
+  # adversarial and noisy_high variants and their transplants into the Learners (each a no-op once built)
+  local s=${1##*_s}
+  case $1 in
+    c10) collect pickcube_10 10 ;;
+    cnh50) collect pickcube_nh50 50 --variant=noisy_high --hold_steps=0 ;;
+    cadv50) collect pickcube_adv50 50 --variant=adversarial --hold_steps=0 ;;
+    learner_s*) train $O/$1 $D/pickcube_10 10 $s ;;
+    teacher_adv_s*) train $O/$1 $D/pickcube_adv50 50 $s ;;
+    teacher_nh_s*) train $O/$1 $D/pickcube_nh50 50 $s ;;
+    ckpt_adv_s*) transplant $s $O/teacher_adv_s$s adv ;;
+    ckpt_nh_s*) transplant $s $O/teacher_nh_s$s nh ;;
+    *) echo "no job named $1" >&2; return 2 ;;
+  esac
+}
+build_deps() {  # what each of build_job's builds waits for
+  local s=${1##*_s}
+  case $1 in
+    learner_s*) echo c10 ;;
+    teacher_nh_s*) echo cnh50 ;;
+    teacher_adv_s*) echo cadv50 ;;
+    ckpt_adv_s*) echo learner_s$s teacher_adv_s$s ;;
+    ckpt_nh_s*) echo learner_s$s teacher_nh_s$s ;;
+  esac
+}
 game() {  # name eval_seed preset ckpt seed extra...: a game into $G/<name>, $GAME_STEPS env steps, its log tagged $GAME_TAG
   local out=$G/$1
   [ -f $out/summary.json ] && return

@@ -11,7 +11,7 @@
 #   bash docs/results/pickcube_n10_noisy_teacher_commands.sh adversarial (one lane or two: the adversarial Teacher's
 #     sceptical games again on these Learners, beside this A1; the earlier rows ran on builds that started at 34 %)
 #   bash docs/results/pickcube_n10_noisy_teacher_commands.sh gather
-source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, bt_game, run_queue
+source docs/results/pickcube_n10_lib.sh  # L, waitfor, build_job, build_deps, bt_game, run_queue
 C=outputs/noisy_teacher/claims G=outputs/noisy_teacher/games
 mkdir -p $C $G
 STEP=0.04  # --outcome_step, the game's default (chosen by the outcome file's probes, which read no evaluation seed)
@@ -19,32 +19,21 @@ GAME_TAG=noisy  # bt_game (the lib) logs to outputs/logs/noisy_<name>.log
 job() {
   local s=${1##*_s}
   case $1 in
-    c10) collect pickcube_10 10 ;;
-    cnh50) collect pickcube_nh50 50 --variant=noisy_high --hold_steps=0 ;;
-    cadv50) collect pickcube_adv50 50 --variant=adversarial --hold_steps=0 ;;
-    teacher_adv_s*) train $O/$1 $D/pickcube_adv50 50 $s ;;
-    ckpt_adv_s*) transplant $s $O/teacher_adv_s$s adv ;;
     scep_adv_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_adv_s$s $s --teacher_lr=0 --outcome_step=$STEP ;;
-    learner_s*) train $O/$1 $D/pickcube_10 10 $s ;;
-    teacher_nh_s*) train $O/$1 $D/pickcube_nh50 50 $s ;;
-    ckpt_nh_s*) transplant $s $O/teacher_nh_s$s nh ;;
     A1_s*) bt_game $1 A1 $(L $s) $s ;;
     scep_nh_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_nh_s$s $s --teacher_lr=0 --outcome_step=$STEP ;;
     out_nh_s*) bt_game $1 A0_dir_outcome $O/ckpt_nh_s$s $s --teacher_lr=0 --outcome_step=$STEP ;;
     beta1_nh_s*) bt_game $1 A0_dir_beta1 $O/ckpt_nh_s$s $s --teacher_lr=0 ;;
+    *) build_job $1 ;;  # datasets, Learners, Teachers, transplants (the lib)
   esac
 }
 deps() {
   local s=${1##*_s}
   case $1 in
-    learner_s*) echo c10 ;;
-    teacher_nh_s*) echo cnh50 ;;
-    teacher_adv_s*) echo cadv50 ;;
-    ckpt_adv_s*) echo learner_s$s teacher_adv_s$s ;;
     scep_adv_s*) echo ckpt_adv_s$s ;;
-    ckpt_nh_s*) echo learner_s$s teacher_nh_s$s ;;
     A1_s*) echo learner_s$s ;;
     scep_nh_s*|out_nh_s*|beta1_nh_s*) echo ckpt_nh_s$s ;;
+    *) build_deps $1 ;;
   esac
 }
 if [ "$1" = report ]; then

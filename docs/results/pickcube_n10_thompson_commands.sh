@@ -11,7 +11,7 @@
 # while it runs):
 #   bash docs/results/pickcube_n10_thompson_commands.sh report & bash docs/results/pickcube_n10_thompson_commands.sh report &
 #   bash docs/results/pickcube_n10_thompson_commands.sh gather
-source docs/results/pickcube_n10_lib.sh  # L, waitfor, collect, train, transplant, bt_game, run_queue
+source docs/results/pickcube_n10_lib.sh  # L, waitfor, build_job, build_deps, bt_game, run_queue
 C=outputs/thompson/claims G=outputs/thompson/games
 mkdir -p $C $G
 STEP=0.04  # --outcome_step, the game's default
@@ -20,33 +20,22 @@ EARLIER=outputs/noisy_teacher/games  # seeds 0-2's alternation and A1 games (pic
 job() {
   local s=${1##*_s}
   case $1 in
-    c10) collect pickcube_10 10 ;;
-    cnh50) collect pickcube_nh50 50 --variant=noisy_high --hold_steps=0 ;;
-    cadv50) collect pickcube_adv50 50 --variant=adversarial --hold_steps=0 ;;
-    learner_s*) train $O/$1 $D/pickcube_10 10 $s ;;
-    teacher_adv_s*) train $O/$1 $D/pickcube_adv50 50 $s ;;
-    teacher_nh_s*) train $O/$1 $D/pickcube_nh50 50 $s ;;
-    ckpt_adv_s*) transplant $s $O/teacher_adv_s$s adv ;;
-    ckpt_nh_s*) transplant $s $O/teacher_nh_s$s nh ;;
     thom_adv_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_adv_s$s $s --teacher_lr=0 --outcome_step=$STEP --outcome_allocation=thompson ;;
     thom_nh_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_nh_s$s $s --teacher_lr=0 --outcome_step=$STEP --outcome_allocation=thompson ;;
     # seeds 3-5 only: alternation and A1, as the earlier file ran them for seeds 0-2
     scep_adv_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_adv_s$s $s --teacher_lr=0 --outcome_step=$STEP ;;
     scep_nh_s*) bt_game $1 A0_dir_outcome_sceptical $O/ckpt_nh_s$s $s --teacher_lr=0 --outcome_step=$STEP ;;
     A1_s*) bt_game $1 A1 $(L $s) $s ;;
+    *) build_job $1 ;;  # datasets, Learners, Teachers, transplants (the lib)
   esac
 }
 deps() {
   local s=${1##*_s}
   case $1 in
-    learner_s*) echo c10 ;;
-    teacher_nh_s*) echo cnh50 ;;
-    teacher_adv_s*) echo cadv50 ;;
-    ckpt_adv_s*) echo learner_s$s teacher_adv_s$s ;;
-    ckpt_nh_s*) echo learner_s$s teacher_nh_s$s ;;
     thom_adv_s*|scep_adv_s*) echo ckpt_adv_s$s ;;
     thom_nh_s*|scep_nh_s*) echo ckpt_nh_s$s ;;
     A1_s*) echo learner_s$s ;;
+    *) build_deps $1 ;;
   esac
 }
 if [ "$1" = report ]; then
