@@ -126,7 +126,8 @@ class OutcomeTrial:
     """The outcome coupling's evidence: a per-episode A/B of following the Teacher. Each sub-env's episodes are
     either acted with the subgoal stepped along the Teacher's pulled-back direction ("steered") or as the Learner
     would ("plain"), alternately or by Thompson sampling (`draw_steered`); beta is the posterior probability that
-    the steered episodes succeed more often. Unlike Eq. 2 it reads no critic: it asks the environment whether the Teacher's direction helps."""
+    the steered episodes succeed more often. Unlike Eq. 2 it reads no critic: it asks the environment whether the
+    Teacher's direction helps."""
 
     successes: list[int] = field(default_factory=lambda: [0, 0])  # [plain, steered]
     episodes: list[int] = field(default_factory=lambda: [0, 0])
