@@ -135,6 +135,9 @@ class GameConfig:
     # while the game ran 1.17x faster (DESIGN.md "make demo's game over training seeds, and the game's coupling VJP
     # through one Muscle pass").
     coupling_flow_steps: int | None = 1
+    # D_E rows turned about their hand by a random yaw for the Learner's and the Teacher's updates, as offline
+    # (MagicConfig.yaw_augmentation: "none", "positions", "rigid"); None keeps the checkpoint's own setting.
+    yaw_augmentation: str | None = None
     # The critic the fql actor climbs (isfm: weighs by): None = Q_task where no Teacher shapes, Q_shaped otherwise
     # (the paper); "task" or "shaped" to choose, e.g. a Teacher-guided game whose actor ignores the inherited
     # offline Q_shaped (DESIGN.md "Holding a working policy in the game").

@@ -430,7 +430,7 @@ class Game:
         """A Learner batch: `demo_fraction` of it from D_E, the rest from the online buffer."""
         cfg = self.cfg
         n_demo = int(round(cfg.batch_size * cfg.demo_fraction))
-        parts = [self.expert_buffer.sample(n_demo, self.sampler)] if n_demo else []
+        parts = [self.players.expert_rows(self.expert_buffer.sample(n_demo, self.sampler), self.sampler)] if n_demo else []
         if cfg.batch_size - n_demo:
             parts.append(self.online.sample(cfg.batch_size - n_demo, self.sampler))
         return {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
@@ -440,7 +440,8 @@ class Game:
         row = self.players.learner_update(self.sample_batch())
         if cfg.teacher == "learned":
             for _ in range(cfg.teacher_steps):
-                row.update(self.players.teacher_update(self.expert_buffer.sample(cfg.teacher_batch_size, self.sampler)))
+                rows = self.players.expert_rows(self.expert_buffer.sample(cfg.teacher_batch_size, self.sampler), self.sampler)
+                row.update(self.players.teacher_update(rows))
             self.players.teacher_sched.step()  # the same clock n as the Learner's schedule
         if self.players.updates % cfg.log_freq:
             return None

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from lerobot_magic.augmentation import random_angles, turn_rows
 from lerobot_magic.coupling import OutcomeTrial
 from lerobot_magic.envs.maniskill import OBS_IMAGES_PREFIX, OBS_TCP_POSE
 from lerobot_magic.game.config import GameConfig
@@ -243,6 +244,15 @@ class Players:
         return float((ranks[succeeded].sum() - pos * (pos - 1) / 2) / (pos * neg))
 
     # ------------------------------------------------------------------ Learner
+    def expert_rows(self, rows: dict[str, Tensor], generator: torch.Generator | None = None) -> dict[str, Tensor]:
+        """D_E rows as the updates see them: turned about their hand by a random yaw when the policy's
+        `yaw_augmentation` says so (augmentation.py), as offline training turns the demos."""
+        c, n = self.policy.config, len(rows["reward"])
+        if c.yaw_augmentation == "none" or n == 0:
+            return rows
+        angle = random_angles(n, c.yaw_augmentation_max, generator=generator)
+        return turn_rows(rows, self.policy.env_state_layout, angle, c.yaw_augmentation)
+
     def learner_update(self, rows: dict[str, Tensor]) -> dict[str, float]:
         """One Learner step of the shared objective (learner/objective.py) on replay rows."""
         batch = SegmentBatch.from_replay({k: v.to(self.device) for k, v in rows.items()}, self.policy_obs,

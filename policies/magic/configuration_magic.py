@@ -8,6 +8,7 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.configs.types import FeatureType
 from lerobot.optim import AdamWConfig, OptimizerConfig
 
+from lerobot_magic.augmentation import check_augmentation
 from lerobot_magic.coupling import COUPLINGS
 from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_IMAGES_PREFIX, OBS_STATE, OBS_TCP_POSE, TASKS
 from lerobot_magic.observation import RAW_WIDTH, layout_from_names
@@ -46,6 +47,11 @@ class MagicConfig(PreTrainedConfig):
     # False: drop the x, y of absolute positions (hand, objects) from the representation, leaving what the
     # hand sees relative to the scene; pair with state_columns of the gripper only (issue 10's probe).
     absolute_xy: bool = True
+    # Offline training turns each demo window about the vertical through its hand by a random yaw (uniform in
+    # +-yaw_augmentation_max radians): "positions" turns positions only, "rigid" orientations too
+    # (lerobot_magic/augmentation.py); needs absolute_xy=False. "none": the demos as recorded.
+    yaw_augmentation: str = "none"
+    yaw_augmentation_max: float = 3.141592653589793
     workspace_centre: list[float] | None = None  # mean TCP xyz of the training data (base frame, metres)
     vc1_weights: str | None = None  # local checkpoint path or Hub repo id for the "vc1" backbone
     vc1_freeze: bool = True  # keep the pretrained ViT frozen (VC-1's intended use)
@@ -145,6 +151,7 @@ class MagicConfig(PreTrainedConfig):
             raise ValueError(f"teacher_direction_time must be in (0, 1); got {self.teacher_direction_time}")
         if self.coupling_margin is not None and not 0.0 <= self.coupling_margin < 1.0:
             raise ValueError(f"coupling_margin must be None or in [0, 1); got {self.coupling_margin}")
+        check_augmentation(self.yaw_augmentation, self.yaw_augmentation_max, self.absolute_xy)
         if self.critic_gradient_parts not in CRITIC_GRADIENT_PARTS:
             raise ValueError(f"critic_gradient_parts must be one of {sorted(CRITIC_GRADIENT_PARTS)}; "
                              f"got {self.critic_gradient_parts!r}")
@@ -226,6 +233,9 @@ class MagicConfig(PreTrainedConfig):
         if self.eye_backbone != "state" and not self.camera_keys:
             raise ValueError(f"eye_backbone={self.eye_backbone!r} needs camera features observation.images.*; "
                              f"the dataset has {sorted(self.input_features)}")
+        if self.yaw_augmentation != "none" and self.eye_backbone != "state":
+            raise ValueError(f"yaw_augmentation={self.yaw_augmentation!r} turns states and commands, not images: "
+                             f"it needs eye_backbone='state'; got {self.eye_backbone!r}")
         for key, ft in self.input_features.items():
             if ft.type is FeatureType.VISUAL and len(ft.shape) != 3:
                 raise ValueError(f"camera feature {key!r} must be (C, H, W); got {ft.shape}")

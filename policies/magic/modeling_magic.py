@@ -19,7 +19,8 @@ from torch import Tensor, nn
 
 from lerobot.policies.pretrained import PreTrainedPolicy
 
-from lerobot_magic.envs.maniskill import OBS_ENV_STATE, OBS_STATE, OBS_TCP_POSE
+from lerobot_magic.augmentation import random_angles, turn_batch
+from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_STATE, OBS_TCP_POSE
 from lerobot_magic.learner.brain import Brain
 from lerobot_magic.learner.critics import DualCritic
 from lerobot_magic.learner.eye import Eye
@@ -172,6 +173,9 @@ class MagicPolicy(PreTrainedPolicy):
             # loss for --sample_weighting would not mean what LeRobot assumes; say so instead of faking it.
             raise ValueError(f"MAGIC's forward supports reduction='mean' only (no --sample_weighting); got {reduction!r}")
         c = self.config
+        if self.training and c.yaw_augmentation != "none":  # a fresh turn per row and step (augmentation.py)
+            angle = random_angles(batch[ACTION].shape[0], c.yaw_augmentation_max, batch[ACTION].device)
+            batch = turn_batch(batch, self.env_state_layout, angle, c.yaw_augmentation)
         segments = SegmentBatch.from_lerobot(batch, self.obs_keys, c.horizon, c.time_shift, c.gamma, c.position_scale,
                                              c.n_action_steps)
         loss, info = learner_loss(self, segments, self.offline_objective, LearnedTeacher(self.teacher),

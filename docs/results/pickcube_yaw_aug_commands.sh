@@ -1,0 +1,89 @@
+#!/bin/bash
+# issue 10, 2026-12-24: yaw augmentation of the demos (`--policy.yaw_augmentation`, lerobot_magic/augmentation.py).
+# The 10-demo PickCube Learner fails by not reaching (DESIGN.md "Making the game learn"); with the translation-invariant
+# representation every demo window can be turned about the vertical through its hand, so ten demos show the hand-to-cube
+# offset in every direction. Recipe: the clean 10 demos (outputs/datasets/pickcube_10, collection seed 0), 3000
+# offline steps, one thread, absolute_xy=false, the gripper's state columns.
+# Tuning (training seed 0, tuning seeds 1 000 000..., 50 episodes; outputs/yaw_aug/tune_<mode>_s0): positions 78 %,
+# rigid 80 %, against the same recipe's 38 % without augmentation (DESIGN.md, 2026-12-16).
+# Report (step `offline`): training seeds 0-2, report seeds 3 000 000..., 50 episodes, the three modes side by side
+# (none is the same recipe rerun on this code). One or two lanes share a queue, from the repository root (copy this
+# file and the lib first if you will edit the tree while it runs):
+#   bash docs/results/pickcube_yaw_aug_commands.sh offline [& bash docs/results/pickcube_yaw_aug_commands.sh offline &]
+#   bash docs/results/pickcube_yaw_aug_commands.sh gather_offline
+# The game from the rigid-mode Learners (the mode chosen on the tuning figure, before the report): A0 (the paper's
+# agreement coupling, the Learner's own Teacher training) and A1 (no Teacher) at the game's defaults, D_E turned as
+# offline (the checkpoint's yaw_augmentation), ${GAME_STEPS:-20000} env steps, 30 report episodes from 3e6 every 5000:
+#   bash docs/results/pickcube_yaw_aug_commands.sh game [& bash docs/results/pickcube_yaw_aug_commands.sh game &]
+#   bash docs/results/pickcube_yaw_aug_commands.sh gather_game
+source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue, OMP_NUM_THREADS=1, D
+C=outputs/yaw_aug/claims G=outputs/yaw_aug/games
+mkdir -p $C $G
+learner() { echo outputs/yaw_aug/$1_s$2; }  # mode seed
+train_mode() {  # mode seed eval_seed
+  local out=$(learner $1 $2)
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  .venv/bin/magic-train --dataset_root=$D/pickcube_10 --num_demos=10 --output_dir=$out --steps=3000 --num_threads=1 \
+    --seed=$2 --task=PickCube-v1 --eval_episodes=50 --eval_seed=$3 --progress=false --policy.absolute_xy=false \
+    '--policy.state_columns=[7,8]' --policy.yaw_augmentation=$1 > outputs/logs/yaw_$1_s$2.log 2>&1
+}
+job() {
+  local s=${1##*_s} m=${1%_s*}
+  case $1 in
+    c10) build_job c10 ;;
+    none_s*|positions_s*|rigid_s*) train_mode $m $s 3000000 ;;
+    G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
+    *) echo "no job named $1" >&2; return 2 ;;
+  esac
+}
+play() {  # preset seed
+  local out=$G/$1_s$2
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  .venv/bin/magic-finetune --policy.path=$(learner rigid $2)/checkpoints/last/pretrained_model --dataset_root=$D/pickcube_10 \
+    --dataset_repo_id=local/pickcube_10 --num_demos=10 --eval_episodes=30 --rerun=off --progress=false \
+    --env_steps=${GAME_STEPS:-20000} --eval_freq=5000 --eval_seed=3000000 --preset=$1 --seed=$2 --output_dir=$out \
+    > outputs/logs/yaw_game_$1_s$2.log 2>&1
+}
+deps() { case $1 in c10) ;; G_*) echo rigid_s${1##*_s} ;; *) echo c10 ;; esac; }
+case $1 in
+  offline) run_queue c10 none_s0 positions_s0 rigid_s0 none_s1 positions_s1 rigid_s1 none_s2 positions_s2 rigid_s2 ;;
+  gather_offline) .venv/bin/python - <<'PY'
+import json, numpy as np, matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+modes, seeds, rows = ["none", "positions", "rigid"], [0, 1, 2], {}
+for m in modes:
+    runs = [json.load(open(f"outputs/yaw_aug/{m}_s{s}/summary.json")) for s in seeds]
+    rows[m] = {k: {"mean": float(np.mean([r[k] for r in runs])), "std": float(np.std([r[k] for r in runs])),
+                   "per_seed": [r[k] for r in runs]} for k in ("success_once", "success_at_end")}
+    rows[m]["steps"], rows[m]["train_s"] = [r["steps"] for r in runs], [r["train_s"] for r in runs]
+out = {"task": "PickCube-v1", "dataset": "outputs/datasets/pickcube_10 (10 clean demos, collection seed 0)",
+       "steps": 3000, "seeds": seeds, "eval_episodes": 50, "eval_seed": 3000000,
+       "recipe": "--policy.absolute_xy=false --policy.state_columns=[7,8] --policy.yaw_augmentation=<mode>",
+       "tuning": {"seed": 0, "eval_seed": 1000000, "positions": 0.78, "rigid": 0.80, "none (2026-12-16)": 0.38},
+       "command": "bash docs/results/pickcube_yaw_aug_commands.sh offline (two lanes), then ... gather_offline",
+       "modes": rows}
+json.dump(out, open("docs/results/pickcube_yaw_aug_offline.json", "w"), indent=2)
+fig, ax = plt.subplots(figsize=(5, 3.3))
+x = np.arange(len(modes))
+for i, k in enumerate(("success_once", "success_at_end")):
+    ax.bar(x + (i - 0.5) * 0.38, [rows[m][k]["mean"] * 100 for m in modes], 0.38,
+           yerr=[rows[m][k]["std"] * 100 for m in modes], capsize=4, label=k)
+    for j, m in enumerate(modes):
+        ax.scatter([x[j] + (i - 0.5) * 0.38] * 3, [v * 100 for v in rows[m][k]["per_seed"]], color="k", s=8, zorder=3)
+ax.set_xticks(x, [f"yaw_augmentation={m}" for m in modes], fontsize=8)
+ax.set_ylim(0, 100); ax.set_ylabel("success (%)"); ax.grid(alpha=0.3, axis="y"); ax.legend(fontsize=8)
+ax.set_title("PickCube-v1 offline from 10 demos, 3000 steps, 3 seeds x 50 unseen episodes", fontsize=8)
+fig.tight_layout(); fig.savefig("docs/results/pickcube_yaw_aug_offline.png", dpi=120)
+for m in modes:
+    print(m, {k: (round(v["mean"] * 100, 1), round(v["std"] * 100, 1), v["per_seed"]) for k, v in rows[m].items() if k.startswith("success")})
+PY
+  ;;
+  game) run_queue G_A0_s0 G_A1_s0 G_A0_s1 G_A1_s1 G_A0_s2 G_A1_s2 ;;
+  gather_game) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_yaw_aug_game --h1_against=A1 \
+    --note="PickCube-v1, 10 clean demos, the translation-invariant representation with yaw_augmentation=rigid (3000 offline steps); the game's defaults, D_E turned as offline; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_yaw_aug_commands.sh (game)." \
+    --runs="{\"A0\": \"$G/A0_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}" ;;
+  *) echo "usage: $0 offline|gather_offline|game|gather_game" >&2; exit 2 ;;
+esac
