@@ -73,7 +73,7 @@ for i, k in enumerate(("success_once", "success_at_end")):
            yerr=[rows[m][k]["std"] * 100 for m in modes], capsize=4, label=k)
     for j, m in enumerate(modes):
         ax.scatter([x[j] + (i - 0.5) * 0.38] * 3, [v * 100 for v in rows[m][k]["per_seed"]], color="k", s=8, zorder=3)
-ax.set_xticks(x, [f"yaw_augmentation={m}" for m in modes], fontsize=8)
+ax.set_xticks(x, modes, fontsize=9); ax.set_xlabel("--policy.yaw_augmentation", fontsize=8)
 ax.set_ylim(0, 100); ax.set_ylabel("success (%)"); ax.grid(alpha=0.3, axis="y"); ax.legend(fontsize=8)
 ax.set_title("PickCube-v1 offline from 10 demos, 3000 steps, 3 seeds x 50 unseen episodes", fontsize=8)
 fig.tight_layout(); fig.savefig("docs/results/pickcube_yaw_aug_offline.png", dpi=120)
