@@ -11,6 +11,9 @@
 # file and the lib first if you will edit the tree while it runs):
 #   bash docs/results/pickcube_yaw_aug_commands.sh offline [& bash docs/results/pickcube_yaw_aug_commands.sh offline &]
 #   bash docs/results/pickcube_yaw_aug_commands.sh gather_offline
+# The report ranked the modes against the tuning seeds (positions 88.7 %, rigid 78.7), so the two are measured again on
+# what neither choice saw: training seeds 3-5, evaluation seeds 5 000 000..., 50 episodes:
+#   bash docs/results/pickcube_yaw_aug_commands.sh heldout [& ... heldout &], then SEEDS='3 4 5' ... gather_offline
 # The game from the rigid-mode Learners (the mode chosen on the tuning figure, before the report): A0 (the paper's
 # agreement coupling, the Learner's own Teacher training) and A1 (no Teacher) at the game's defaults, D_E turned as
 # offline (the checkpoint's yaw_augmentation), ${GAME_STEPS:-20000} env steps, 30 report episodes from 3e6 every 5000:
@@ -32,7 +35,7 @@ job() {
   local s=${1##*_s} m=${1%_s*}
   case $1 in
     c10) build_job c10 ;;
-    none_s*|positions_s*|rigid_s*) train_mode $m $s 3000000 ;;
+    none_s*|positions_s*|rigid_s*) train_mode $m $s $([ $s -ge 3 ] && echo 5000000 || echo 3000000) ;;
     G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
     *) echo "no job named $1" >&2; return 2 ;;
   esac
@@ -49,34 +52,41 @@ play() {  # preset seed
 deps() { case $1 in c10) ;; G_*) echo rigid_s${1##*_s} ;; *) echo c10 ;; esac; }
 case $1 in
   offline) run_queue c10 none_s0 positions_s0 rigid_s0 none_s1 positions_s1 rigid_s1 none_s2 positions_s2 rigid_s2 ;;
+  heldout) run_queue c10 positions_s3 rigid_s3 positions_s4 rigid_s4 positions_s5 rigid_s5 ;;
   gather_offline) .venv/bin/python - <<'PY'
 import json, numpy as np, matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-modes, seeds, rows = ["none", "positions", "rigid"], [0, 1, 2], {}
+import os
+seeds = [int(v) for v in os.environ.get("SEEDS", "0 1 2").split()]
+heldout = seeds[0] >= 3
+modes, rows = (["positions", "rigid"] if heldout else ["none", "positions", "rigid"]), {}
 for m in modes:
     runs = [json.load(open(f"outputs/yaw_aug/{m}_s{s}/summary.json")) for s in seeds]
     rows[m] = {k: {"mean": float(np.mean([r[k] for r in runs])), "std": float(np.std([r[k] for r in runs])),
                    "per_seed": [r[k] for r in runs]} for k in ("success_once", "success_at_end")}
     rows[m]["steps"], rows[m]["train_s"] = [r["steps"] for r in runs], [r["train_s"] for r in runs]
 out = {"task": "PickCube-v1", "dataset": "outputs/datasets/pickcube_10 (10 clean demos, collection seed 0)",
-       "steps": 3000, "seeds": seeds, "eval_episodes": 50, "eval_seed": 3000000,
+       "steps": 3000, "seeds": seeds, "eval_episodes": 50, "eval_seed": 5000000 if heldout else 3000000,
        "recipe": "--policy.absolute_xy=false --policy.state_columns=[7,8] --policy.yaw_augmentation=<mode>",
        "tuning": {"seed": 0, "eval_seed": 1000000, "positions": 0.78, "rigid": 0.80, "none (2026-12-16)": 0.38},
-       "command": "bash docs/results/pickcube_yaw_aug_commands.sh offline (two lanes), then ... gather_offline",
+       "command": "bash docs/results/pickcube_yaw_aug_commands.sh " + ("heldout (two lanes), then SEEDS='3 4 5' ... gather_offline"
+                   if heldout else "offline (two lanes), then ... gather_offline"),
        "modes": rows}
-json.dump(out, open("docs/results/pickcube_yaw_aug_offline.json", "w"), indent=2)
+name = "pickcube_yaw_aug_heldout" if heldout else "pickcube_yaw_aug_offline"
+json.dump(out, open(f"docs/results/{name}.json", "w"), indent=2)
 fig, ax = plt.subplots(figsize=(5, 3.3))
 x = np.arange(len(modes))
 for i, k in enumerate(("success_once", "success_at_end")):
     ax.bar(x + (i - 0.5) * 0.38, [rows[m][k]["mean"] * 100 for m in modes], 0.38,
            yerr=[rows[m][k]["std"] * 100 for m in modes], capsize=4, label=k)
     for j, m in enumerate(modes):
-        ax.scatter([x[j] + (i - 0.5) * 0.38] * 3, [v * 100 for v in rows[m][k]["per_seed"]], color="k", s=8, zorder=3)
+        ax.scatter([x[j] + (i - 0.5) * 0.38] * len(seeds), [v * 100 for v in rows[m][k]["per_seed"]], color="k", s=8, zorder=3)
 ax.set_xticks(x, modes, fontsize=9); ax.set_xlabel("--policy.yaw_augmentation", fontsize=8)
 ax.set_ylim(0, 100); ax.set_ylabel("success (%)"); ax.grid(alpha=0.3, axis="y"); ax.legend(fontsize=8)
-ax.set_title("PickCube-v1 offline from 10 demos, 3000 steps, 3 seeds x 50 unseen episodes", fontsize=8)
-fig.tight_layout(); fig.savefig("docs/results/pickcube_yaw_aug_offline.png", dpi=120)
+ax.set_title(f"PickCube-v1 offline from 10 demos, 3000 steps, training seeds {seeds} x 50 unseen episodes from "
+             f"{out['eval_seed']:.0e}", fontsize=7)
+fig.tight_layout(); fig.savefig(f"docs/results/{name}.png", dpi=120)
 for m in modes:
     print(m, {k: (round(v["mean"] * 100, 1), round(v["std"] * 100, 1), v["per_seed"]) for k, v in rows[m].items() if k.startswith("success")})
 PY
