@@ -14,6 +14,9 @@
 # The report ranked the modes against the tuning seeds (positions 88.7 %, rigid 78.7), so the two are measured again on
 # what neither choice saw: training seeds 3-5, evaluation seeds 5 000 000..., 50 episodes:
 #   bash docs/results/pickcube_yaw_aug_commands.sh heldout [& ... heldout &], then SEEDS='3 4 5' ... gather_offline
+# Tuning probes after the report (training seed 0, tuning seeds 1 000 000..., one run each): positions with 6000 offline
+# steps instead of 3000, and A0 / A1 from the seed-0 positions Learner, 10 000 env steps:
+#   bash docs/results/pickcube_yaw_aug_commands.sh probe & bash docs/results/pickcube_yaw_aug_commands.sh probe &
 # The game from the rigid-mode Learners (the mode chosen on the tuning figure, before the report): A0 (the paper's
 # agreement coupling, the Learner's own Teacher training) and A1 (no Teacher) at the game's defaults, D_E turned as
 # offline (the checkpoint's yaw_augmentation), ${GAME_STEPS:-20000} env steps, 30 report episodes from 3e6 every 5000:
@@ -37,6 +40,15 @@ job() {
     c10) build_job c10 ;;
     none_s*|positions_s*|rigid_s*) train_mode $m $s $([ $s -ge 3 ] && echo 5000000 || echo 3000000) ;;
     G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
+    tune_positions6k_s0) [ -f outputs/yaw_aug/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/pickcube_10 \
+      --num_demos=10 --output_dir=outputs/yaw_aug/$1 --steps=6000 --num_threads=1 --seed=0 --task=PickCube-v1 \
+      --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
+      --policy.yaw_augmentation=positions > outputs/logs/yaw_$1.log 2>&1 ;;
+    P_A0_s0|P_A1_s0) [ -f $G/probe_${m#P_}_s0/summary.json ] || .venv/bin/magic-finetune \
+      --policy.path=$(learner positions 0)/checkpoints/last/pretrained_model --dataset_root=$D/pickcube_10 \
+      --dataset_repo_id=local/pickcube_10 --num_demos=10 --eval_episodes=30 --rerun=off --progress=false --env_steps=10000 \
+      --eval_freq=5000 --eval_seed=1000000 --preset=${m#P_} --seed=0 --output_dir=$G/probe_${m#P_}_s0 \
+      > outputs/logs/yaw_probe_${m#P_}_s0.log 2>&1 ;;
     *) echo "no job named $1" >&2; return 2 ;;
   esac
 }
@@ -49,9 +61,10 @@ play() {  # preset seed
     --env_steps=${GAME_STEPS:-20000} --eval_freq=5000 --eval_seed=3000000 --preset=$1 --seed=$2 --output_dir=$out \
     > outputs/logs/yaw_game_$1_s$2.log 2>&1
 }
-deps() { case $1 in c10) ;; G_*) echo rigid_s${1##*_s} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|tune_*|P_*) ;; G_*) echo rigid_s${1##*_s} ;; *) echo c10 ;; esac; }
 case $1 in
   offline) run_queue c10 none_s0 positions_s0 rigid_s0 none_s1 positions_s1 rigid_s1 none_s2 positions_s2 rigid_s2 ;;
+  probe) run_queue tune_positions6k_s0 P_A0_s0 P_A1_s0 ;;
   heldout) run_queue c10 positions_s3 rigid_s3 positions_s4 rigid_s4 positions_s5 rigid_s5 ;;
   gather_offline) .venv/bin/python - <<'PY'
 import json, numpy as np, matplotlib
