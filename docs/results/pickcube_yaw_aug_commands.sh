@@ -17,6 +17,9 @@
 # Tuning probes after the report (training seed 0, tuning seeds 1 000 000..., one run each): positions with 6000 offline
 # steps instead of 3000, and A0 / A1 from the seed-0 positions Learner, 10 000 env steps:
 #   bash docs/results/pickcube_yaw_aug_commands.sh probe & bash docs/results/pickcube_yaw_aug_commands.sh probe &
+# StackCube-v1 from its first 10 demos (outputs/datasets/stack_100), the same recipe with and without positions
+# augmentation, training seed 0, tuning seeds 1 000 000..., 50 episodes:
+#   bash docs/results/pickcube_yaw_aug_commands.sh stack_probe & bash docs/results/pickcube_yaw_aug_commands.sh stack_probe &
 # The game from the rigid-mode Learners (the mode chosen on the tuning figure, before the report): A0 (the paper's
 # agreement coupling, the Learner's own Teacher training) and A1 (no Teacher) at the game's defaults, D_E turned as
 # offline (the checkpoint's yaw_augmentation), ${GAME_STEPS:-20000} env steps, 30 report episodes from 3e6 every 5000:
@@ -44,6 +47,10 @@ job() {
       --num_demos=10 --output_dir=outputs/yaw_aug/$1 --steps=6000 --num_threads=1 --seed=0 --task=PickCube-v1 \
       --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
       --policy.yaw_augmentation=positions > outputs/logs/yaw_$1.log 2>&1 ;;
+    stack10_none_s0|stack10_positions_s0) m=${m#stack10_}; [ -f outputs/yaw_aug/$1/summary.json ] || .venv/bin/magic-train \
+      --dataset_root=$D/stack_100 --num_demos=10 --output_dir=outputs/yaw_aug/$1 --steps=3000 --num_threads=1 --seed=0 \
+      --task=StackCube-v1 --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false \
+      '--policy.state_columns=[7,8]' --policy.yaw_augmentation=$m > outputs/logs/yaw_$1.log 2>&1 ;;
     P_A0_s0|P_A1_s0) [ -f $G/probe_${m#P_}_s0/summary.json ] || .venv/bin/magic-finetune \
       --policy.path=$(learner positions 0)/checkpoints/last/pretrained_model --dataset_root=$D/pickcube_10 \
       --dataset_repo_id=local/pickcube_10 --num_demos=10 --eval_episodes=30 --rerun=off --progress=false --env_steps=10000 \
@@ -61,10 +68,11 @@ play() {  # preset seed
     --env_steps=${GAME_STEPS:-20000} --eval_freq=5000 --eval_seed=3000000 --preset=$1 --seed=$2 --output_dir=$out \
     > outputs/logs/yaw_game_$1_s$2.log 2>&1
 }
-deps() { case $1 in c10|tune_*|P_*) ;; G_*) echo rigid_s${1##*_s} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|tune_*|P_*|stack10_*) ;; G_*) echo rigid_s${1##*_s} ;; *) echo c10 ;; esac; }
 case $1 in
   offline) run_queue c10 none_s0 positions_s0 rigid_s0 none_s1 positions_s1 rigid_s1 none_s2 positions_s2 rigid_s2 ;;
   probe) run_queue tune_positions6k_s0 P_A0_s0 P_A1_s0 ;;
+  stack_probe) run_queue stack10_none_s0 stack10_positions_s0 ;;
   heldout) run_queue c10 positions_s3 rigid_s3 positions_s4 rigid_s4 positions_s5 rigid_s5 ;;
   gather_offline) .venv/bin/python - <<'PY'
 import json, numpy as np, matplotlib
