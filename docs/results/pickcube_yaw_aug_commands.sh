@@ -17,6 +17,9 @@
 # Tuning probes after the report (training seed 0, tuning seeds 1 000 000..., one run each): positions with 6000 offline
 # steps instead of 3000, and A0 / A1 from the seed-0 positions Learner, 10 000 env steps:
 #   bash docs/results/pickcube_yaw_aug_commands.sh probe & bash docs/results/pickcube_yaw_aug_commands.sh probe &
+# The game from the positions Learners (after the probe: A0 77 -> 90 -> 93 %, A1 77 -> 90 -> 97 % on the tuning seeds),
+# the same way as `game` (GAME_STEPS=10000 in the 2026-12-24 session):
+#   GAME_STEPS=10000 bash docs/results/pickcube_yaw_aug_commands.sh game_positions [& ... &], then ... gather_game_positions
 # StackCube-v1 from its first 10 demos (outputs/datasets/stack_100), the same recipe with and without positions
 # augmentation, training seed 0, tuning seeds 1 000 000..., 50 episodes:
 #   bash docs/results/pickcube_yaw_aug_commands.sh stack_probe & bash docs/results/pickcube_yaw_aug_commands.sh stack_probe &
@@ -43,6 +46,7 @@ job() {
     c10) build_job c10 ;;
     none_s*|positions_s*|rigid_s*) train_mode $m $s $([ $s -ge 3 ] && echo 5000000 || echo 3000000) ;;
     G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
+    GP_A0_s*|GP_A1_s*) play ${m#GP_} $s positions ;;
     tune_positions6k_s0) [ -f outputs/yaw_aug/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/pickcube_10 \
       --num_demos=10 --output_dir=outputs/yaw_aug/$1 --steps=6000 --num_threads=1 --seed=0 --task=PickCube-v1 \
       --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
@@ -59,18 +63,22 @@ job() {
     *) echo "no job named $1" >&2; return 2 ;;
   esac
 }
-play() {  # preset seed
-  local out=$G/$1_s$2
+play() {  # preset seed [learner mode, default rigid]
+  local mode=${3:-rigid} out=$G/${3:+$3_}$1_s$2
   [ -f $out/summary.json ] && return
   rm -rf $out
-  .venv/bin/magic-finetune --policy.path=$(learner rigid $2)/checkpoints/last/pretrained_model --dataset_root=$D/pickcube_10 \
+  .venv/bin/magic-finetune --policy.path=$(learner $mode $2)/checkpoints/last/pretrained_model --dataset_root=$D/pickcube_10 \
     --dataset_repo_id=local/pickcube_10 --num_demos=10 --eval_episodes=30 --rerun=off --progress=false \
     --env_steps=${GAME_STEPS:-20000} --eval_freq=5000 --eval_seed=3000000 --preset=$1 --seed=$2 --output_dir=$out \
-    > outputs/logs/yaw_game_$1_s$2.log 2>&1
+    > outputs/logs/yaw_game_${3:+$3_}$1_s$2.log 2>&1
 }
-deps() { case $1 in c10|tune_*|P_*|stack10_*) ;; G_*) echo rigid_s${1##*_s} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|tune_*|P_*|stack10_*) ;; G_*) echo rigid_s${1##*_s} ;; GP_*) echo positions_s${1##*_s} ;; *) echo c10 ;; esac; }
 case $1 in
   offline) run_queue c10 none_s0 positions_s0 rigid_s0 none_s1 positions_s1 rigid_s1 none_s2 positions_s2 rigid_s2 ;;
+  game_positions) run_queue GP_A0_s0 GP_A1_s0 GP_A0_s1 GP_A1_s1 GP_A0_s2 GP_A1_s2 ;;
+  gather_game_positions) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_yaw_aug_positions_game --h1_against=A1 \
+    --note="PickCube-v1, 10 clean demos, the translation-invariant representation with yaw_augmentation=positions (3000 offline steps); the game's defaults, D_E turned as offline; report seeds 3 000 000..., 30 episodes every 5000 of ${GAME_STEPS:-20000} env steps; commands in docs/results/pickcube_yaw_aug_commands.sh (game_positions)." \
+    --runs="{\"A0\": \"$G/positions_A0_s{seed}\", \"A1\": \"$G/positions_A1_s{seed}\"}" ;;
   probe) run_queue tune_positions6k_s0 P_A0_s0 P_A1_s0 ;;
   stack_probe) run_queue stack10_none_s0 stack10_positions_s0 ;;
   heldout) run_queue c10 positions_s3 rigid_s3 positions_s4 rigid_s4 positions_s5 rigid_s5 ;;
