@@ -36,9 +36,7 @@ MODES = ("none", "positions", "rigid")
 
 def yaw_rotation(angle: Tensor) -> Tensor:
     """Rz(angle), (B,) -> (B, 3, 3)."""
-    c, s = torch.cos(angle), torch.sin(angle)
-    o, i = torch.zeros_like(angle), torch.ones_like(angle)
-    return torch.stack([c, -s, o, s, c, o, o, o, i], dim=-1).reshape(*angle.shape, 3, 3)
+    return se3._axis_rotation("Z", angle)
 
 
 def _turn_points(p: Tensor, Rz: Tensor, pivot: Tensor) -> Tensor:
