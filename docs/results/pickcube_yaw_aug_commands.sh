@@ -20,6 +20,9 @@
 # The game from the positions Learners (after the probe: A0 77 -> 90 -> 93 %, A1 77 -> 90 -> 97 % on the tuning seeds),
 # the same way as `game` (GAME_STEPS=10000 in the 2026-12-24 session):
 #   GAME_STEPS=10000 bash docs/results/pickcube_yaw_aug_commands.sh game_positions [& ... &], then ... gather_game_positions
+# The same games continued (`--resume=true` on a copy in $G/positions_long_*) to 30 000, then 50 000 env steps, the
+# issue's budget; ... gather_game_positions_long gathers them (2026-12-24, second session):
+#   bash docs/results/pickcube_yaw_aug_commands.sh game_positions_long [& ... &], then ... gather_game_positions_long
 # StackCube-v1 from its first 10 demos (outputs/datasets/stack_100), the same recipe with and without positions
 # augmentation, training seed 0, tuning seeds 1 000 000..., 50 episodes:
 #   bash docs/results/pickcube_yaw_aug_commands.sh stack_probe & bash docs/results/pickcube_yaw_aug_commands.sh stack_probe &
@@ -47,6 +50,7 @@ job() {
     none_s*|positions_s*|rigid_s*) train_mode $m $s $([ $s -ge 3 ] && echo 5000000 || echo 3000000) ;;
     G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
     GP_A0_s*|GP_A1_s*) play ${m#GP_} $s positions ;;
+    GL*_A0_s*|GL*_A1_s*) m=${m#GL}; extend ${m#*_} $s ${m%%_*} ;;
     tune_positions6k_s0) [ -f outputs/yaw_aug/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/pickcube_10 \
       --num_demos=10 --output_dir=outputs/yaw_aug/$1 --steps=6000 --num_threads=1 --seed=0 --task=PickCube-v1 \
       --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
@@ -72,13 +76,28 @@ play() {  # preset seed [learner mode, default rigid]
     --env_steps=${GAME_STEPS:-20000} --eval_freq=5000 --eval_seed=3000000 --preset=$1 --seed=$2 --output_dir=$out \
     > outputs/logs/yaw_game_${3:+$3_}$1_s$2.log 2>&1
 }
-deps() { case $1 in c10|tune_*|P_*|stack10_*) ;; G_*) echo rigid_s${1##*_s} ;; GP_*) echo positions_s${1##*_s} ;; *) echo c10 ;; esac; }
+extend() {  # preset seed env_steps: the 10k positions game, copied once to $G/positions_long_<preset>_s<seed>, resumed to
+  # env_steps with the same flags (the game's checkpoint holds its buffers, players and RNG: a continuation, not a restart)
+  local src=$G/positions_$1_s$2 out=$G/positions_long_$1_s$2
+  [ -f $out/summary.json ] && [ "$(.venv/bin/python -c "import json; print(json.load(open('$out/summary.json'))['env_steps'] >= $3)")" = True ] && return
+  [ -d $out ] || cp -r $src $out
+  .venv/bin/magic-finetune --resume=true --policy.path=$(learner positions $2)/checkpoints/last/pretrained_model \
+    --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 --num_demos=10 --eval_episodes=30 --rerun=off \
+    --progress=false --env_steps=$3 --eval_freq=5000 --eval_seed=3000000 --preset=$1 --seed=$2 --output_dir=$out \
+    > outputs/logs/yaw_game_long_$1_s$2_$3.log 2>&1
+}
+deps() { case $1 in c10|tune_*|P_*|stack10_*|GL30000_*) ;; GL50000_*) echo GL30000_${1#GL50000_} ;; G_*) echo rigid_s${1##*_s} ;; GP_*) echo positions_s${1##*_s} ;; *) echo c10 ;; esac; }
 case $1 in
   offline) run_queue c10 none_s0 positions_s0 rigid_s0 none_s1 positions_s1 rigid_s1 none_s2 positions_s2 rigid_s2 ;;
+  game_positions_long) run_queue GL30000_A0_s0 GL30000_A1_s0 GL30000_A0_s1 GL30000_A1_s1 GL30000_A0_s2 GL30000_A1_s2 \
+    GL50000_A0_s0 GL50000_A1_s0 GL50000_A0_s1 GL50000_A1_s1 GL50000_A0_s2 GL50000_A1_s2 ;;
   game_positions) run_queue GP_A0_s0 GP_A1_s0 GP_A0_s1 GP_A1_s1 GP_A0_s2 GP_A1_s2 ;;
   gather_game_positions) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_yaw_aug_positions_game --h1_against=A1 \
     --note="PickCube-v1, 10 clean demos, the translation-invariant representation with yaw_augmentation=positions (3000 offline steps); the game's defaults, D_E turned as offline; report seeds 3 000 000..., 30 episodes every 5000 of ${GAME_STEPS:-20000} env steps; commands in docs/results/pickcube_yaw_aug_commands.sh (game_positions)." \
     --runs="{\"A0\": \"$G/positions_A0_s{seed}\", \"A1\": \"$G/positions_A1_s{seed}\"}" ;;
+  gather_game_positions_long) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_yaw_aug_positions_game_long --h1_against=A1 \
+    --note="PickCube-v1, 10 clean demos, the translation-invariant representation with yaw_augmentation=positions (3000 offline steps); the game's defaults, D_E turned as offline; the 10 000-step games of game_positions resumed to the last finished budget (30 000 or 50 000 env steps); report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_yaw_aug_commands.sh (game_positions_long)." \
+    --runs="{\"A0\": \"$G/positions_long_A0_s{seed}\", \"A1\": \"$G/positions_long_A1_s{seed}\"}" ;;
   probe) run_queue tune_positions6k_s0 P_A0_s0 P_A1_s0 ;;
   stack_probe) run_queue stack10_none_s0 stack10_positions_s0 ;;
   heldout) run_queue c10 positions_s3 rigid_s3 positions_s4 rigid_s4 positions_s5 rigid_s5 ;;
