@@ -1,5 +1,6 @@
 """Where a PickCube policy fails: per episode, whether the hand ever grasped the cube, how close the TCP came
-to it, where the gripper first closed, how high the cube went and how close it came to the goal.
+to it, where the gripper first closed, how high the cube went and how close it came to the goal, and the scene it
+started from (the cube's position and its yaw modulo the cube's 90-degree symmetry, the goal, their distance).
 
     .venv/bin/python benchmarks/failure_modes.py \
         --checkpoints='[outputs/fql/offline_n10_s0/checkpoints/last/pretrained_model]' --episodes=50
@@ -38,11 +39,13 @@ def rollout(policy, pre, post, seed: int, episodes: int) -> list[dict]:
 
     rows = [{"seed": seed + i, "success": False, "grasped": False, "max_lift_m": 0.0,
              "min_goal_distance_m": float("inf"), "min_tcp_cube_distance_m": float("inf"),
-             "first_close_offset_m": None} for i in range(episodes)]
+             "first_close_offset_m": None, "scene": None} for i in range(episodes)]
 
     def record(episode: int, sim, action, info) -> None:
         row = rows[episode]
         tcp, cube, goal = sim.agent.tcp.pose.p[0], sim.cube.pose.p[0], sim.goal_site.pose.p[0]
+        if row["scene"] is None:  # the first step's cube: the hand starts above the table, far from it
+            row["scene"] = scene(sim)
         row["grasped"] |= bool(sim.agent.is_grasping(sim.cube)[0])
         row["max_lift_m"] = max(row["max_lift_m"], float(cube[2]) - float(sim.cube_half_size))
         row["min_goal_distance_m"] = min(row["min_goal_distance_m"], float(torch.linalg.norm(goal - cube)))
@@ -53,6 +56,16 @@ def rollout(policy, pre, post, seed: int, episodes: int) -> list[dict]:
 
     evaluate_policy(policy, pre, post, "PickCube-v1", episodes, seed, progress=False, on_step=record)
     return rows
+
+
+def scene(sim) -> dict:
+    """The episode's layout in the world frame: the cube's xy and yaw (degrees modulo 90), the goal, and the
+    goal's horizontal distance from the cube."""
+    cube, goal, q = sim.cube.pose.p[0], sim.goal_site.pose.p[0], sim.cube.pose.q[0]  # q is (w, x, y, z)
+    yaw = float(torch.rad2deg(2 * torch.atan2(q[3], q[0]))) % 90.0  # the cube lies flat: a rotation about z
+    return {"cube_xy_m": [round(float(v), 4) for v in cube[:2]], "cube_yaw_mod90_deg": round(yaw, 1),
+            "goal_m": [round(float(v), 4) for v in goal], "goal_horizontal_distance_m":
+            round(float(torch.linalg.norm(goal[:2] - cube[:2])), 4)}
 
 
 def summarise(rows: list[dict]) -> dict:

@@ -85,9 +85,17 @@ def test_failure_modes_reads_the_sims_grasp_and_distances():
         env.reset(seed=3_000_000)
         sim = env._env.unwrapped
         start = float(torch.linalg.norm(sim.agent.tcp.pose.p[0] - sim.cube.pose.p[0]))
+        cube, goal = sim.cube.pose.p[0], sim.goal_site.pose.p[0]
+        turn = se3.quaternion_to_matrix(sim.cube.pose.q[0].double())
     finally:
         env.close()
     assert abs(row["min_tcp_cube_distance_m"] - start) < 0.01
+    scene = row["scene"]  # the cube never moved, so the recorded scene is the reset's
+    assert scene["cube_xy_m"] == pytest.approx(cube[:2].tolist(), abs=1e-3)
+    assert scene["goal_m"] == pytest.approx(goal.tolist(), abs=1e-3)
+    assert scene["goal_horizontal_distance_m"] == pytest.approx(float(torch.linalg.norm(goal[:2] - cube[:2])), abs=1e-3)
+    yaw = float(torch.rad2deg(torch.atan2(turn[1, 0], turn[0, 0]))) % 90
+    assert min(abs(scene["cube_yaw_mod90_deg"] - yaw), 90 - abs(scene["cube_yaw_mod90_deg"] - yaw)) < 0.2
 
 
 def test_teacher_on_policy_scores_a_teacher_that_points_at_the_expert_as_right():
