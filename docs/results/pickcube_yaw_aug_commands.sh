@@ -23,6 +23,9 @@
 # The same games continued (`--resume=true` on a copy in $G/positions_long_*) to 30 000, then 50 000 env steps, the
 # issue's budget; ... gather_game_positions_long gathers them (2026-12-24, second session):
 #   bash docs/results/pickcube_yaw_aug_commands.sh game_positions_long [& ... &], then ... gather_game_positions_long
+# Where the positions Learners fail (the three offline checkpoints and the six games at 30k, 50 tuning seeds from 1e6,
+# the sim's grasp check and each episode's scene), then success by the goal's height and distance:
+#   bash docs/results/pickcube_yaw_aug_commands.sh failure_modes; bash docs/results/pickcube_yaw_aug_commands.sh failure_scenes
 # StackCube-v1 from its first 10 demos (outputs/datasets/stack_100), the same recipe with and without positions
 # augmentation, training seed 0, tuning seeds 1 000 000..., 50 episodes:
 #   bash docs/results/pickcube_yaw_aug_commands.sh stack_probe & bash docs/results/pickcube_yaw_aug_commands.sh stack_probe &
@@ -98,6 +101,40 @@ case $1 in
   gather_game_positions_long) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_yaw_aug_positions_game_long --h1_against=A1 \
     --note="PickCube-v1, 10 clean demos, the translation-invariant representation with yaw_augmentation=positions (3000 offline steps); the game's defaults, D_E turned as offline; the 10 000-step games of game_positions resumed to the last finished budget (30 000 or 50 000 env steps); report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_yaw_aug_commands.sh (game_positions_long)." \
     --runs="{\"A0\": \"$G/positions_long_A0_s{seed}\", \"A1\": \"$G/positions_long_A1_s{seed}\"}" ;;
+  failure_modes) cks=$(for s in 0 1 2; do printf '%s,' $(learner positions $s)/checkpoints/last/pretrained_model; done
+      for p in A0 A1; do for s in 0 1 2; do printf '%s,' $G/positions_long_${p}_s$s/checkpoints/000030000/pretrained_model; done; done)
+    .venv/bin/python benchmarks/failure_modes.py --episodes=50 --name=pickcube_yaw_aug_failure_modes --checkpoints="[${cks%,}]" ;;
+  failure_scenes) .venv/bin/python - <<'PY'
+# Where the positions Learners fail: success by the goal's height and by its horizontal distance from the cube, over the
+# tuning episodes of failure_modes (each checkpoint x the same 50 scenes).
+import json, numpy as np, matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+r = json.load(open("docs/results/pickcube_yaw_aug_failure_modes.json"))
+groups = {"offline (seeds 0-2)": [k for k in r["checkpoints"] if "/games/" not in k],
+          "A0 at 30k": [k for k in r["checkpoints"] if "_A0_" in k], "A1 at 30k": [k for k in r["checkpoints"] if "_A1_" in k]}
+scenes = [e["scene"] for e in next(iter(r["checkpoints"].values()))["episodes"]]
+low = np.array([s["goal_m"][2] < 0.1 for s in scenes]); far = np.array([s["goal_horizontal_distance_m"] > 0.07 for s in scenes])
+cells = {"goal high (z >= 0.1 m)": ~low, "goal low, near the cube (<= 7 cm)": low & ~far, "goal low, far (> 7 cm)": low & far}
+out = {"episodes": len(scenes), "seed": r["seed"], "cells": {k: int(v.sum()) for k, v in cells.items()}, "success": {}}
+for g, keys in groups.items():
+    won = np.array([[e["success"] for e in r["checkpoints"][k]["episodes"]] for k in keys], dtype=float)
+    out["success"][g] = {c: round(float(won[:, m].mean()), 3) for c, m in cells.items()}
+    out["success"][g]["all"] = round(float(won.mean()), 3)
+    after = [e for k in keys for e in r["checkpoints"][k]["episodes"] if not e["success"]]
+    out["success"][g]["failures_after_grasping"] = f"{sum(e['grasped'] for e in after)} of {len(after)}"
+json.dump(out, open("docs/results/pickcube_yaw_aug_failure_scenes.json", "w"), indent=2)
+fig, ax = plt.subplots(figsize=(6, 3.3))
+x = np.arange(len(cells))
+for i, g in enumerate(groups):
+    ax.bar(x + (i - 1) * 0.27, [out["success"][g][c] * 100 for c in cells], 0.27, label=g)
+ax.set_xticks(x, [f"{c}\n({out['cells'][c]} scenes)" for c in cells], fontsize=7)
+ax.set_ylim(0, 100); ax.set_ylabel("success_once (%)"); ax.grid(alpha=0.3, axis="y"); ax.legend(fontsize=7)
+ax.set_title("PickCube-v1 from 10 demos (positions): success by scene, 50 tuning seeds from 1e6", fontsize=8)
+fig.tight_layout(); fig.savefig("docs/results/pickcube_yaw_aug_failure_scenes.png", dpi=120)
+print(json.dumps(out, indent=1))
+PY
+  ;;
   probe) run_queue tune_positions6k_s0 P_A0_s0 P_A1_s0 ;;
   stack_probe) run_queue stack10_none_s0 stack10_positions_s0 ;;
   heldout) run_queue c10 positions_s3 rigid_s3 positions_s4 rigid_s4 positions_s5 rigid_s5 ;;
