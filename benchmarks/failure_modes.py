@@ -44,7 +44,7 @@ def rollout(policy, pre, post, seed: int, episodes: int) -> list[dict]:
     def record(episode: int, sim, action, info) -> None:
         row = rows[episode]
         tcp, cube, goal = sim.agent.tcp.pose.p[0], sim.cube.pose.p[0], sim.goal_site.pose.p[0]
-        if row["scene"] is None:  # the first step's cube: the hand starts above the table, far from it
+        if row["scene"] is None:  # at the first step the cube still lies where the reset put it
             row["scene"] = scene(sim)
         row["grasped"] |= bool(sim.agent.is_grasping(sim.cube)[0])
         row["max_lift_m"] = max(row["max_lift_m"], float(cube[2]) - float(sim.cube_half_size))
