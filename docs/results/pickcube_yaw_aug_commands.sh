@@ -26,6 +26,8 @@
 # Where the positions Learners fail (the three offline checkpoints and the six games at 30k, 50 tuning seeds from 1e6,
 # the sim's grasp check and each episode's scene), then success by the goal's height and distance:
 #   bash docs/results/pickcube_yaw_aug_commands.sh failure_modes; bash docs/results/pickcube_yaw_aug_commands.sh failure_scenes
+# Whether more demos fix the grasp (training seed 0, tuning seeds, 50 episodes; 50 clean demos collected with seed 0):
+#   bash docs/results/pickcube_yaw_aug_commands.sh curve_probe [& ... curve_probe &]
 # StackCube-v1 from its first 10 demos (outputs/datasets/stack_100), the same recipe with and without positions
 # augmentation, training seed 0, tuning seeds 1 000 000..., 50 episodes:
 #   bash docs/results/pickcube_yaw_aug_commands.sh stack_probe & bash docs/results/pickcube_yaw_aug_commands.sh stack_probe &
@@ -54,6 +56,13 @@ job() {
     G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
     GP_A0_s*|GP_A1_s*) play ${m#GP_} $s positions ;;
     GL*_A0_s*|GL*_A1_s*) m=${m#GL}; extend ${m#*_} $s ${m%%_*} ;;
+    c50) [ -d $D/pickcube_50/meta ] || .venv/bin/magic-collect --task=PickCube-v1 --num_demos=50 --workers=2 --seed=0 \
+      --output=$D/pickcube_50 --repo_id=local/pickcube_50 --progress=false > outputs/logs/collect_pickcube_50.log 2>&1 ;;
+    probe_positions_n25_s0|probe_positions_n50_s0) n=${1#probe_positions_n}; n=${n%_s0}
+      [ -f outputs/yaw_aug/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/pickcube_50 --num_demos=$n \
+      --output_dir=outputs/yaw_aug/$1 --steps=3000 --num_threads=1 --seed=0 --task=PickCube-v1 --eval_episodes=50 \
+      --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
+      --policy.yaw_augmentation=positions > outputs/logs/yaw_probe_n$n.log 2>&1 ;;
     tune_positions6k_s0) [ -f outputs/yaw_aug/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/pickcube_10 \
       --num_demos=10 --output_dir=outputs/yaw_aug/$1 --steps=6000 --num_threads=1 --seed=0 --task=PickCube-v1 \
       --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
@@ -89,7 +98,7 @@ extend() {  # preset seed env_steps: the 10k positions game, copied once to $G/p
     --progress=false --env_steps=$3 --eval_freq=5000 --eval_seed=3000000 --preset=$1 --seed=$2 --output_dir=$out \
     > outputs/logs/yaw_game_long_$1_s$2_$3.log 2>&1
 }
-deps() { case $1 in c10|tune_*|P_*|stack10_*|GL30000_*) ;; GL50000_*) echo GL30000_${1#GL50000_} ;; G_*) echo rigid_s${1##*_s} ;; GP_*) echo positions_s${1##*_s} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|c50|tune_*|P_*|stack10_*|GL30000_*) ;; probe_positions_n*) echo c50 ;; GL50000_*) echo GL30000_${1#GL50000_} ;; G_*) echo rigid_s${1##*_s} ;; GP_*) echo positions_s${1##*_s} ;; *) echo c10 ;; esac; }
 case $1 in
   offline) run_queue c10 none_s0 positions_s0 rigid_s0 none_s1 positions_s1 rigid_s1 none_s2 positions_s2 rigid_s2 ;;
   game_positions_long) run_queue GL30000_A0_s0 GL30000_A1_s0 GL30000_A0_s1 GL30000_A1_s1 GL30000_A0_s2 GL30000_A1_s2 \
@@ -135,6 +144,7 @@ fig.tight_layout(); fig.savefig("docs/results/pickcube_yaw_aug_failure_scenes.pn
 print(json.dumps(out, indent=1))
 PY
   ;;
+  curve_probe) run_queue c50 probe_positions_n25_s0 probe_positions_n50_s0 ;;
   probe) run_queue tune_positions6k_s0 P_A0_s0 P_A1_s0 ;;
   stack_probe) run_queue stack10_none_s0 stack10_positions_s0 ;;
   heldout) run_queue c10 positions_s3 rigid_s3 positions_s4 rigid_s4 positions_s5 rigid_s5 ;;
