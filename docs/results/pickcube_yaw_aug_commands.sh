@@ -28,6 +28,8 @@
 #   bash docs/results/pickcube_yaw_aug_commands.sh failure_modes; bash docs/results/pickcube_yaw_aug_commands.sh failure_scenes
 # Whether more demos fix the grasp (training seed 0, tuning seeds, 50 episodes; 50 clean demos collected with seed 0):
 #   bash docs/results/pickcube_yaw_aug_commands.sh curve_probe [& ... curve_probe &]
+# and on the report seeds (3 000 000..., 50 episodes), training seeds 0-2, 25 then 50 demos (outputs/yaw_aug/report_*):
+#   bash docs/results/pickcube_yaw_aug_commands.sh curve_report [& ... curve_report &]
 # StackCube-v1 from its first 10 demos (outputs/datasets/stack_100), the same recipe with and without positions
 # augmentation, training seed 0, tuning seeds 1 000 000..., 50 episodes:
 #   bash docs/results/pickcube_yaw_aug_commands.sh stack_probe & bash docs/results/pickcube_yaw_aug_commands.sh stack_probe &
@@ -63,6 +65,11 @@ job() {
       --output_dir=outputs/yaw_aug/$1 --steps=3000 --num_threads=1 --seed=0 --task=PickCube-v1 --eval_episodes=50 \
       --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
       --policy.yaw_augmentation=positions > outputs/logs/yaw_probe_n$n.log 2>&1 ;;
+    report_positions_n*) n=${1#report_positions_n}; n=${n%_s*}
+      [ -f outputs/yaw_aug/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/pickcube_50 --num_demos=$n \
+      --output_dir=outputs/yaw_aug/$1 --steps=3000 --num_threads=1 --seed=$s --task=PickCube-v1 --eval_episodes=50 \
+      --eval_seed=3000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
+      --policy.yaw_augmentation=positions > outputs/logs/yaw_$1.log 2>&1 ;;
     tune_positions6k_s0) [ -f outputs/yaw_aug/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/pickcube_10 \
       --num_demos=10 --output_dir=outputs/yaw_aug/$1 --steps=6000 --num_threads=1 --seed=0 --task=PickCube-v1 \
       --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
@@ -98,7 +105,7 @@ extend() {  # preset seed env_steps: the 10k positions game, copied once to $G/p
     --progress=false --env_steps=$3 --eval_freq=5000 --eval_seed=3000000 --preset=$1 --seed=$2 --output_dir=$out \
     > outputs/logs/yaw_game_long_$1_s$2_$3.log 2>&1
 }
-deps() { case $1 in c10|c50|tune_*|P_*|stack10_*|GL30000_*) ;; probe_positions_n*) echo c50 ;; GL50000_*) echo GL30000_${1#GL50000_} ;; G_*) echo rigid_s${1##*_s} ;; GP_*) echo positions_s${1##*_s} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|c50|tune_*|P_*|stack10_*|GL30000_*) ;; probe_positions_n*|report_positions_n*) echo c50 ;; GL50000_*) echo GL30000_${1#GL50000_} ;; G_*) echo rigid_s${1##*_s} ;; GP_*) echo positions_s${1##*_s} ;; *) echo c10 ;; esac; }
 case $1 in
   offline) run_queue c10 none_s0 positions_s0 rigid_s0 none_s1 positions_s1 rigid_s1 none_s2 positions_s2 rigid_s2 ;;
   game_positions_long) run_queue GL30000_A0_s0 GL30000_A1_s0 GL30000_A0_s1 GL30000_A1_s1 GL30000_A0_s2 GL30000_A1_s2 \
@@ -145,6 +152,8 @@ print(json.dumps(out, indent=1))
 PY
   ;;
   curve_probe) run_queue c50 probe_positions_n25_s0 probe_positions_n50_s0 ;;
+  curve_report) run_queue c50 report_positions_n25_s0 report_positions_n25_s1 report_positions_n25_s2 \
+    report_positions_n50_s0 report_positions_n50_s1 report_positions_n50_s2 ;;
   probe) run_queue tune_positions6k_s0 P_A0_s0 P_A1_s0 ;;
   stack_probe) run_queue stack10_none_s0 stack10_positions_s0 ;;
   heldout) run_queue c10 positions_s3 rigid_s3 positions_s4 rigid_s4 positions_s5 rigid_s5 ;;
