@@ -29,7 +29,7 @@
 # Whether more demos fix the grasp (training seed 0, tuning seeds, 50 episodes; 50 clean demos collected with seed 0):
 #   bash docs/results/pickcube_yaw_aug_commands.sh curve_probe [& ... curve_probe &]
 # and on the report seeds (3 000 000..., 50 episodes), training seeds 0-2, 25 then 50 demos (outputs/yaw_aug/report_*):
-#   bash docs/results/pickcube_yaw_aug_commands.sh curve_report [& ... curve_report &]
+#   bash docs/results/pickcube_yaw_aug_commands.sh curve_report [& ... curve_report &], then ... gather_curve_report
 # StackCube-v1 from its first 10 demos (outputs/datasets/stack_100), the same recipe with and without positions
 # augmentation, training seed 0, tuning seeds 1 000 000..., 50 episodes:
 #   bash docs/results/pickcube_yaw_aug_commands.sh stack_probe & bash docs/results/pickcube_yaw_aug_commands.sh stack_probe &
@@ -154,6 +154,27 @@ PY
   curve_probe) run_queue c50 probe_positions_n25_s0 probe_positions_n50_s0 ;;
   curve_report) run_queue c50 report_positions_n25_s0 report_positions_n25_s1 report_positions_n25_s2 \
     report_positions_n50_s0 report_positions_n50_s1 report_positions_n50_s2 ;;
+  gather_curve_report) .venv/bin/python - <<'PY'
+import json, os, numpy as np
+rows = {}
+for n in (25, 50):
+    runs = [f"outputs/yaw_aug/report_positions_n{n}_s{s}/summary.json" for s in (0, 1, 2)]
+    if not all(os.path.exists(r) for r in runs):
+        continue
+    runs = [json.load(open(r)) for r in runs]
+    rows[str(n)] = {k: {"mean": float(np.mean([r[k] for r in runs])), "std": float(np.std([r[k] for r in runs])),
+                        "per_seed": [r[k] for r in runs]} for k in ("success_once", "success_at_end")}
+    rows[str(n)]["train_s"] = [r["train_s"] for r in runs]
+out = {"task": "PickCube-v1", "dataset": "outputs/datasets/pickcube_50 (50 clean demos, magic-collect --seed=0 --workers=2; the first N used)",
+       "recipe": "--policy.absolute_xy=false --policy.state_columns=[7,8] --policy.yaw_augmentation=positions, 3000 steps, one thread",
+       "training_seeds": [0, 1, 2], "eval_seed": 3000000, "eval_episodes": 50,
+       "ten_demos_same_recipe_report_seeds": 0.887,
+       "command": "bash docs/results/pickcube_yaw_aug_commands.sh curve_report (two lanes)", "num_demos": rows}
+json.dump(out, open("docs/results/pickcube_yaw_aug_curve_report.json", "w"), indent=2)
+for n, r in rows.items():
+    print(n, {k: (round(v["mean"] * 100, 1), round(v["std"] * 100, 1), v["per_seed"]) for k, v in r.items() if k.startswith("success")})
+PY
+  ;;
   probe) run_queue tune_positions6k_s0 P_A0_s0 P_A1_s0 ;;
   stack_probe) run_queue stack10_none_s0 stack10_positions_s0 ;;
   heldout) run_queue c10 positions_s3 rigid_s3 positions_s4 rigid_s4 positions_s5 rigid_s5 ;;
