@@ -50,6 +50,12 @@ train_mode() {  # mode seed eval_seed
     --seed=$2 --task=PickCube-v1 --eval_episodes=50 --eval_seed=$3 --progress=false --policy.absolute_xy=false \
     '--policy.state_columns=[7,8]' --policy.yaw_augmentation=$1 > outputs/logs/yaw_$1_s$2.log 2>&1
 }
+train_positions50() {  # name num_demos seed eval_seed: the positions recipe on the first num_demos of pickcube_50
+  [ -f outputs/yaw_aug/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/pickcube_50 --num_demos=$2 \
+    --output_dir=outputs/yaw_aug/$1 --steps=3000 --num_threads=1 --seed=$3 --task=PickCube-v1 --eval_episodes=50 \
+    --eval_seed=$4 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
+    --policy.yaw_augmentation=positions > outputs/logs/yaw_$1.log 2>&1
+}
 job() {
   local s=${1##*_s} m=${1%_s*}
   case $1 in
@@ -58,18 +64,9 @@ job() {
     G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
     GP_A0_s*|GP_A1_s*) play ${m#GP_} $s positions ;;
     GL*_A0_s*|GL*_A1_s*) m=${m#GL}; extend ${m#*_} $s ${m%%_*} ;;
-    c50) [ -d $D/pickcube_50/meta ] || .venv/bin/magic-collect --task=PickCube-v1 --num_demos=50 --workers=2 --seed=0 \
-      --output=$D/pickcube_50 --repo_id=local/pickcube_50 --progress=false > outputs/logs/collect_pickcube_50.log 2>&1 ;;
-    probe_positions_n25_s0|probe_positions_n50_s0) n=${1#probe_positions_n}; n=${n%_s0}
-      [ -f outputs/yaw_aug/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/pickcube_50 --num_demos=$n \
-      --output_dir=outputs/yaw_aug/$1 --steps=3000 --num_threads=1 --seed=0 --task=PickCube-v1 --eval_episodes=50 \
-      --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
-      --policy.yaw_augmentation=positions > outputs/logs/yaw_probe_n$n.log 2>&1 ;;
-    report_positions_n*) n=${1#report_positions_n}; n=${n%_s*}
-      [ -f outputs/yaw_aug/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/pickcube_50 --num_demos=$n \
-      --output_dir=outputs/yaw_aug/$1 --steps=3000 --num_threads=1 --seed=$s --task=PickCube-v1 --eval_episodes=50 \
-      --eval_seed=3000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
-      --policy.yaw_augmentation=positions > outputs/logs/yaw_$1.log 2>&1 ;;
+    c50) collect pickcube_50 50 --workers=2 ;;  # the lib's collect; the later --workers wins
+    probe_positions_n25_s0|probe_positions_n50_s0) n=${1#probe_positions_n}; train_positions50 $1 ${n%_s0} 0 1000000 ;;
+    report_positions_n*) n=${1#report_positions_n}; train_positions50 $1 ${n%_s*} $s 3000000 ;;
     tune_positions6k_s0) [ -f outputs/yaw_aug/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/pickcube_10 \
       --num_demos=10 --output_dir=outputs/yaw_aug/$1 --steps=6000 --num_threads=1 --seed=0 --task=PickCube-v1 \
       --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
