@@ -1,4 +1,5 @@
-"""Yaw augmentation of demo batches: the scene turned about a vertical axis through the hand.
+"""Augmentations of demo batches: the scene turned about a vertical axis through the hand, or mirrored in a
+vertical plane through it.
 
 A 10-demo PickCube Learner fails by not reaching (41 of 43 failures never grasp, DESIGN.md "Making the game
 learn"): it has seen the hand-to-cube offset in ten directions. With the translation-invariant representation
@@ -15,14 +16,23 @@ base's axes). Two modes:
     rigid       positions and orientations turn together (and `vector` entries): the whole scene as a rigid
                 body, valid for every task up to the arm's reach and joint limits, which it ignores.
 
-The arm's joint angles are not turned, so both modes need `absolute_xy=False` (the configuration refuses
-otherwise) and `state_columns` of the gripper only (not checked: a column's name does not say finger or joint),
-or the joints would contradict the turned TCP. Images are not turned: state policies only.
+A turn keeps the cube's yaw relative to the hand, so ten demos still show ten of them (the positions Learners then
+fail where the hand must turn further than any demo turned it, DESIGN.md "Mirrored demos"). A mirror in the vertical
+plane through the hand (along the base's x axis; after it, a turn makes the plane any vertical one) flips that
+relative yaw's sign: M = diag(1, -1, 1) maps positions p -> M p about the hand and orientations R -> M R M, which is
+a rotation again (a reflection on both sides), the mirrored hand with its two fingers swapped. Exact for a parallel
+gripper whose jaws are mirror images (the Panda's, the SO-101's) and mirror-symmetric objects (cubes, pegs, spheres);
+not for a charger's asymmetric plug or a scene with writing.
+
+The arm's joint angles are not turned, so both need `absolute_xy=False` (the configuration refuses otherwise) and
+`state_columns` of the gripper only (not checked: a column's name does not say finger or joint), or the joints would
+contradict the moved TCP. Images are not turned: state policies only.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 from torch import Tensor
@@ -32,6 +42,16 @@ from lerobot_magic.envs.maniskill import ACTION, ENV_STATE_KINDS, OBS_ENV_STATE,
 from lerobot_magic.segments import canonical_euler
 
 MODES = ("none", "positions", "rigid")
+MIRROR = (1.0, -1.0, 1.0)  # diag of the reflection in the vertical x-z plane
+
+
+class SceneMap(NamedTuple):
+    """One map per row: positions p -> pivot + points (p - pivot); orientations R -> left R diag(right), or kept when
+    `left` is None; `vector` entries -> points v when orientations move."""
+
+    points: Tensor  # (B, 3, 3)
+    left: Tensor | None = None  # (B, 3, 3)
+    right: Tensor | None = None  # (B, 3) diagonal; None: the identity
 
 
 def yaw_rotation(angle: Tensor) -> Tensor:
@@ -39,49 +59,109 @@ def yaw_rotation(angle: Tensor) -> Tensor:
     return se3._axis_rotation("Z", angle)
 
 
-def _turn_points(p: Tensor, Rz: Tensor, pivot: Tensor) -> Tensor:
-    """(B, T, 3) points turned by Rz (B, 3, 3) about pivot (B, 3)."""
-    return pivot[:, None] + torch.einsum("bij,btj->bti", Rz, p - pivot[:, None])
+def turn_map(angle: Tensor, rigid: bool) -> SceneMap:
+    Rz = yaw_rotation(angle)
+    return SceneMap(Rz, Rz if rigid else None)
 
 
-def _turn_quaternions(q: Tensor, Rz: Tensor) -> Tensor:
-    """(B, T, 4) wxyz orientations R -> Rz R."""
-    return se3.matrix_to_quaternion(Rz[:, None] @ se3.quaternion_to_matrix(q))
+def mirror_map(mirrored: Tensor, dtype=torch.float64) -> SceneMap:
+    """The reflection M (rows where `mirrored` (B,) is True) or the identity, for positions and orientations."""
+    diag = torch.where(mirrored[:, None], torch.tensor(MIRROR, dtype=dtype, device=mirrored.device),
+                       torch.ones(3, dtype=dtype, device=mirrored.device))
+    M = torch.diag_embed(diag)
+    return SceneMap(M, M, diag)
 
 
-def turn_observations(tcp: Tensor, env: Tensor | None, layout: list[tuple[str, str]], Rz: Tensor, pivot: Tensor,
-                      rigid: bool) -> tuple[Tensor, Tensor | None]:
-    """(B, T, 7) TCP poses and (B, T, D) environment states (the layout's raw columns) turned by Rz about pivot."""
-    turned_tcp = torch.cat([_turn_points(tcp[..., :3], Rz, pivot),
-                            _turn_quaternions(tcp[..., 3:], Rz) if rigid else tcp[..., 3:]], dim=-1)
+def _map_points(p: Tensor, m: SceneMap, pivot: Tensor) -> Tensor:
+    """(B, T, 3) points mapped about pivot (B, 3)."""
+    return pivot[:, None] + torch.einsum("bij,btj->bti", m.points, p - pivot[:, None])
+
+
+def _map_matrices(R: Tensor, m: SceneMap) -> Tensor:
+    """(B, T, 3, 3) orientations -> left R diag(right)."""
+    R = m.left[:, None] @ R
+    return R if m.right is None else R * m.right[:, None, None, :]
+
+
+def _map_quaternions(q: Tensor, m: SceneMap) -> Tensor:
+    """(B, T, 4) wxyz orientations mapped (kept when the map keeps orientations)."""
+    return q if m.left is None else se3.matrix_to_quaternion(_map_matrices(se3.quaternion_to_matrix(q), m))
+
+
+def map_observations(tcp: Tensor, env: Tensor | None, layout: list[tuple[str, str]], m: SceneMap, pivot: Tensor
+                     ) -> tuple[Tensor, Tensor | None]:
+    """(B, T, 7) TCP poses and (B, T, D) environment states (the layout's raw columns) mapped about pivot."""
+    mapped_tcp = torch.cat([_map_points(tcp[..., :3], m, pivot), _map_quaternions(tcp[..., 3:], m)], dim=-1)
     if env is None or not layout:
-        return turned_tcp, env
+        return mapped_tcp, env
     parts, col = [], 0
     for key, kind in layout:
         width = ENV_STATE_KINDS[kind]
         raw = env[..., col : col + width]
         col += width
         if kind in ("pose", "cube_pose"):
-            parts += [_turn_points(raw[..., :3], Rz, pivot), _turn_quaternions(raw[..., 3:], Rz) if rigid else raw[..., 3:]]
+            parts += [_map_points(raw[..., :3], m, pivot), _map_quaternions(raw[..., 3:], m)]
         elif kind == "position":
-            parts.append(_turn_points(raw, Rz, pivot))
-        elif kind == "vector" and rigid:
-            parts.append(torch.einsum("bij,btj->bti", Rz, raw))
+            parts.append(_map_points(raw, m, pivot))
+        elif kind == "vector" and m.left is not None:
+            parts.append(torch.einsum("bij,btj->bti", m.points, raw))
         else:  # sizes and scalars are frame free; a vector keeps its direction with the orientations
             parts.append(raw)
     if col != env.shape[-1]:
         raise ValueError(f"{OBS_ENV_STATE} has {env.shape[-1]} columns; the layout {layout} describes {col}")
-    return turned_tcp, torch.cat(parts, dim=-1)
+    return mapped_tcp, torch.cat(parts, dim=-1)
 
 
-def turn_segments(tau: Tensor, Rz: Tensor, rigid: bool) -> Tensor:
+def map_segments(tau: Tensor, m: SceneMap) -> Tensor:
     """Segments or subgoals (B, ..., 10) in the segment encoding (positions relative to the decision's TCP, the
-    pivot): positions turned, and with `rigid` both columns of the 6-D rotation (R -> Rz R); the gripper as is."""
+    pivot): positions mapped, and when orientations move both columns of the 6-D rotation (column j of
+    left R diag(right) is right_j left R_j, linear, so a raw un-orthonormalised subgoal maps as its canonical form
+    does); the gripper as is."""
     shape = tau.shape
     flat = tau.reshape(shape[0], -1, shape[-1])
-    columns = [flat[..., 0:3], flat[..., 3:6], flat[..., 6:9]] if rigid else [flat[..., 0:3]]
-    turned = [torch.einsum("bij,btj->bti", Rz, c) for c in columns]
-    return torch.cat([*turned, flat[..., len(turned) * 3 :]], dim=-1).reshape(shape)
+    parts = [torch.einsum("bij,btj->bti", m.points, flat[..., 0:3])]
+    if m.left is not None:
+        for j, cols in enumerate((slice(3, 6), slice(6, 9))):
+            column = torch.einsum("bij,btj->bti", m.left, flat[..., cols])
+            parts.append(column if m.right is None else column * m.right[:, None, j : j + 1])
+    return torch.cat([*parts, flat[..., 3 * len(parts) :]], dim=-1).reshape(shape)
+
+
+def map_batch(batch: dict[str, Tensor], layout: list[tuple[str, str]], m: SceneMap) -> dict[str, Tensor]:
+    """A LeRobot batch (observations (B, T, D), actions (B, T', 7) pd_ee_pose) with every window mapped by its row's
+    map about the vertical through the TCP of the row's first frame. Other keys pass through."""
+    pivot = batch[OBS_TCP_POSE][:, 0, :3]
+    out = dict(batch)
+    out[OBS_TCP_POSE], env = map_observations(batch[OBS_TCP_POSE], batch.get(OBS_ENV_STATE), layout, m, pivot)
+    if env is not None:
+        out[OBS_ENV_STATE] = env
+    actions = batch[ACTION]
+    euler = actions[..., 3:6]
+    if m.left is not None:
+        euler = se3.matrix_to_euler_xyz(_map_matrices(se3.euler_xyz_to_matrix(euler), m))
+    out[ACTION] = canonical_euler(torch.cat([_map_points(actions[..., :3], m, pivot), euler, actions[..., 6:]], -1))
+    return out
+
+
+SEGMENT_KEYS = ("tau", "subgoal", "tau_shifted", "tau_expert")
+
+
+def map_rows(rows: dict[str, Tensor], layout: list[tuple[str, str]], m: SceneMap) -> dict[str, Tensor]:
+    """Replay rows (game/replay.py's layout: raw `obs/` and `next_obs/` observations, segments relative to the
+    decision's TCP) mapped as `map_batch` maps a LeRobot batch: the game's D_E rows, augmented as offline."""
+    tcp_key, env_key = f"obs/{OBS_TCP_POSE}", f"obs/{OBS_ENV_STATE}"
+    pivot = rows[tcp_key][:, :3]
+    out = dict(rows)
+    tcp = torch.stack([rows[tcp_key], rows[f"next_{tcp_key}"]], 1)
+    env = torch.stack([rows[env_key], rows[f"next_{env_key}"]], 1) if env_key in rows else None
+    tcp, env = map_observations(tcp, env, layout, m, pivot)
+    out[tcp_key], out[f"next_{tcp_key}"] = tcp[:, 0], tcp[:, 1]
+    if env is not None:
+        out[env_key], out[f"next_{env_key}"] = env[:, 0], env[:, 1]
+    for key in SEGMENT_KEYS:
+        if key in rows:
+            out[key] = map_segments(rows[key], SceneMap(*(t if t is None else t.to(rows[key].dtype) for t in m)))
+    return out
 
 
 def _check_mode(mode: str) -> bool:
@@ -91,44 +171,30 @@ def _check_mode(mode: str) -> bool:
 
 
 def turn_batch(batch: dict[str, Tensor], layout: list[tuple[str, str]], angle: Tensor, mode: str) -> dict[str, Tensor]:
-    """A LeRobot batch (observations (B, T, D), actions (B, T', 7) pd_ee_pose) with every window turned by its
-    row's `angle` (B,) about the vertical through the TCP of the row's first frame. Other keys pass through."""
+    """`map_batch` with every window turned by its row's `angle` (B,) about the vertical through its hand."""
     rigid = _check_mode(mode)
-    Rz = yaw_rotation(angle.to(batch[ACTION].dtype))
-    pivot = batch[OBS_TCP_POSE][:, 0, :3]
-    out = dict(batch)
-    out[OBS_TCP_POSE], env = turn_observations(batch[OBS_TCP_POSE], batch.get(OBS_ENV_STATE), layout, Rz, pivot, rigid)
-    if env is not None:
-        out[OBS_ENV_STATE] = env
-    actions = batch[ACTION]
-    euler = actions[..., 3:6]
-    if rigid:
-        euler = se3.matrix_to_euler_xyz(Rz[:, None] @ se3.euler_xyz_to_matrix(euler))
-    out[ACTION] = canonical_euler(torch.cat([_turn_points(actions[..., :3], Rz, pivot), euler, actions[..., 6:]], -1))
-    return out
-
-
-SEGMENT_KEYS = ("tau", "subgoal", "tau_shifted", "tau_expert")
+    return map_batch(batch, layout, turn_map(angle.to(batch[ACTION].dtype), rigid))
 
 
 def turn_rows(rows: dict[str, Tensor], layout: list[tuple[str, str]], angle: Tensor, mode: str) -> dict[str, Tensor]:
-    """Replay rows (game/replay.py's layout: raw `obs/` and `next_obs/` observations, segments relative to the
-    decision's TCP) turned as `turn_batch` turns a LeRobot batch: the game's D_E rows, augmented as offline."""
+    """`map_rows` with every row turned by its `angle` (B,) about the vertical through its hand."""
     rigid = _check_mode(mode)
-    tcp_key, env_key = f"obs/{OBS_TCP_POSE}", f"obs/{OBS_ENV_STATE}"
-    Rz = yaw_rotation(angle.to(rows[tcp_key].dtype))
-    pivot = rows[tcp_key][:, :3]
-    out = dict(rows)
-    tcp = torch.stack([rows[tcp_key], rows[f"next_{tcp_key}"]], 1)
-    env = torch.stack([rows[env_key], rows[f"next_{env_key}"]], 1) if env_key in rows else None
-    tcp, env = turn_observations(tcp, env, layout, Rz, pivot, rigid)
-    out[tcp_key], out[f"next_{tcp_key}"] = tcp[:, 0], tcp[:, 1]
-    if env is not None:
-        out[env_key], out[f"next_{env_key}"] = env[:, 0], env[:, 1]
-    for key in SEGMENT_KEYS:
-        if key in rows:
-            out[key] = turn_segments(rows[key], Rz.to(rows[key].dtype), rigid)
-    return out
+    return map_rows(rows, layout, turn_map(angle.to(rows[f"obs/{OBS_TCP_POSE}"].dtype), rigid))
+
+
+def mirror_batch(batch: dict[str, Tensor], layout: list[tuple[str, str]], mirrored: Tensor) -> dict[str, Tensor]:
+    """`map_batch` with the windows where `mirrored` (B,) is True mirrored in the vertical x-z plane through the hand."""
+    return map_batch(batch, layout, mirror_map(mirrored, batch[ACTION].dtype))
+
+
+def mirror_rows(rows: dict[str, Tensor], layout: list[tuple[str, str]], mirrored: Tensor) -> dict[str, Tensor]:
+    """`map_rows` with the rows where `mirrored` (B,) is True mirrored in the vertical x-z plane through the hand."""
+    return map_rows(rows, layout, mirror_map(mirrored, rows[f"obs/{OBS_TCP_POSE}"].dtype))
+
+
+def random_mirrors(batch_size: int, device=None, generator: torch.Generator | None = None) -> Tensor:
+    """Each row mirrored with probability 1/2."""
+    return torch.rand(batch_size, device=device, generator=generator) < 0.5
 
 
 def random_angles(batch_size: int, max_angle: float, device=None, generator: torch.Generator | None = None) -> Tensor:
@@ -136,12 +202,13 @@ def random_angles(batch_size: int, max_angle: float, device=None, generator: tor
     return (torch.rand(batch_size, device=device, generator=generator) * 2 - 1) * max_angle
 
 
-def check_augmentation(mode: str, max_angle: float, absolute_xy: bool) -> None:
-    """The configuration's rules for yaw augmentation (MagicConfig.__post_init__)."""
+def check_augmentation(mode: str, max_angle: float, absolute_xy: bool, mirror: bool = False) -> None:
+    """The configuration's rules for yaw and mirror augmentation (MagicConfig.__post_init__)."""
     if mode not in MODES:
         raise ValueError(f"yaw_augmentation must be one of {MODES}; got {mode!r}")
-    if mode != "none" and absolute_xy:
-        raise ValueError("yaw_augmentation turns the scene about the hand, which moves its absolute x, y: it needs "
-                         "--policy.absolute_xy=false (and state_columns of the gripper only)")
+    for name, on in (("yaw_augmentation", mode != "none"), ("mirror_augmentation", mirror)):
+        if on and absolute_xy:
+            raise ValueError(f"{name} moves the scene about the hand, which moves its absolute x, y: it needs "
+                             "--policy.absolute_xy=false (and state_columns of the gripper only)")
     if not 0 < max_angle <= math.pi:
         raise ValueError(f"yaw_augmentation_max must be in (0, pi] radians; got {max_angle}")

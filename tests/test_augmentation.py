@@ -8,7 +8,7 @@ import torch
 
 from conftest import TINY_POLICY
 from lerobot_magic import se3
-from lerobot_magic.augmentation import turn_batch, turn_rows
+from lerobot_magic.augmentation import mirror_batch, mirror_rows, turn_batch, turn_rows
 from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_STATE, OBS_TCP_POSE
 from lerobot_magic.observation import observation_features
 from lerobot_magic.segments import actions_to_segment
@@ -88,6 +88,46 @@ def test_a_quarter_turn_turns_every_offset_about_the_hand(mode):
     assert turned["extra"] is batch["extra"]
 
 
+def test_a_mirror_flips_the_hands_view_of_the_cube_and_keeps_every_rotation_proper():
+    batch = _window()
+    mirrored = mirror_batch(batch, LAYOUT, torch.tensor([True]))
+    flip = torch.tensor([1.0, -1.0, 1.0], dtype=torch.float64)
+    M = torch.diag(flip)
+    hand = batch[OBS_TCP_POSE][0, 0, :3]
+    torch.testing.assert_close(mirrored[OBS_TCP_POSE][0, 0, :3], hand)  # the pivot stays
+    for before, after in ((batch[OBS_ENV_STATE][0, :, :3], mirrored[OBS_ENV_STATE][0, :, :3]),  # the cube
+                          (batch[OBS_ENV_STATE][0, :, 7:10], mirrored[OBS_ENV_STATE][0, :, 7:10]),  # the goal
+                          (batch[OBS_TCP_POSE][0, :, :3], mirrored[OBS_TCP_POSE][0, :, :3])):  # the hand's next frame
+        torch.testing.assert_close(after - hand, (before - hand) * flip)
+    seg, m_seg = (actions_to_segment(b[ACTION], b[OBS_TCP_POSE][:, 0], 0.1) for b in (batch, mirrored))
+    torch.testing.assert_close(m_seg[..., :3], seg[..., :3] * flip)
+    torch.testing.assert_close(m_seg[..., 9], seg[..., 9])
+    # every orientation (hand, cube, commands) becomes M R M: a proper rotation, the mirrored hand with its fingers swapped
+    pairs = [(se3.quaternion_to_matrix(b[OBS_TCP_POSE][0, :, 3:]) for b in (batch, mirrored)),
+             (se3.quaternion_to_matrix(b[OBS_ENV_STATE][0, :, 3:7]) for b in (batch, mirrored)),
+             (se3.euler_xyz_to_matrix(b[ACTION][0, :, 3:6]) for b in (batch, mirrored))]
+    for R, R_m in pairs:
+        torch.testing.assert_close(R_m, M @ R @ M)
+        torch.testing.assert_close(torch.linalg.det(R_m), torch.ones(len(R_m), dtype=torch.float64))
+    # the hand sees the cube at the opposite relative yaw (0.4 rad -> -0.4: the sin flips, the cos stays), as far
+    f, m_f = _features(batch), _features(mirrored)
+    cos_col = 2 + 1 + 6 + 1 + 3
+    assert f[0, cos_col + 1].abs() > 0.5
+    torch.testing.assert_close(m_f[:, cos_col], f[:, cos_col])
+    torch.testing.assert_close(m_f[:, cos_col + 1], -f[:, cos_col + 1])
+    # twice is the identity; a row whose coin said no is as recorded
+    back = mirror_batch(mirrored, LAYOUT, torch.tensor([True]))
+    kept = mirror_batch(batch, LAYOUT, torch.tensor([False]))
+    for key in (OBS_TCP_POSE, OBS_ENV_STATE, ACTION):
+        for other in (back, kept):
+            R, R_other = (x[key] for x in (batch, other))
+            if key == ACTION:
+                torch.testing.assert_close(R, R_other)
+            else:  # a quaternion and its negative are one orientation
+                torch.testing.assert_close(se3.quaternion_to_matrix(R_other[..., -4:]), se3.quaternion_to_matrix(R[..., -4:]))
+                torch.testing.assert_close(R_other[..., :3], R[..., :3])
+
+
 def test_the_configuration_refuses_what_augmentation_cannot_turn():
     with pytest.raises(ValueError, match="absolute_xy=false"):
         MagicConfig(yaw_augmentation="positions")  # the absolute x, y would move with the turn
@@ -95,6 +135,8 @@ def test_the_configuration_refuses_what_augmentation_cannot_turn():
         MagicConfig(yaw_augmentation="mirror", absolute_xy=False)
     with pytest.raises(ValueError, match="yaw_augmentation_max"):
         MagicConfig(yaw_augmentation="rigid", absolute_xy=False, yaw_augmentation_max=4.0)
+    with pytest.raises(ValueError, match="mirror_augmentation moves the scene.*absolute_xy=false"):
+        MagicConfig(mirror_augmentation=True)
     with pytest.raises(ValueError, match="mode must be one of"):
         turn_batch(_window(), LAYOUT, torch.zeros(1, dtype=torch.float64), "none")
 
@@ -107,40 +149,52 @@ def test_forward_turns_the_demos_while_training_only(state_dataset_root):
     import lerobot_policy_magic.modeling_magic as modeling
 
     policy, _, _, batch = _policy_and_batch(state_dataset_root, yaw_augmentation="positions", absolute_xy=False,
-                                            state_columns=[7, 8])
-    with mock.patch.object(modeling, "turn_batch", wraps=modeling.turn_batch) as turn:
+                                            state_columns=[7, 8], mirror_augmentation=True)
+    with (mock.patch.object(modeling, "turn_batch", wraps=modeling.turn_batch) as turn,
+          mock.patch.object(modeling, "mirror_batch", wraps=modeling.mirror_batch) as mirror):
         loss, _ = policy.forward(batch)
-        assert torch.isfinite(loss) and turn.call_count == 1
-        angles = turn.call_args.args[2]
+        assert torch.isfinite(loss) and turn.call_count == 1 and mirror.call_count == 1
+        angles, coins = turn.call_args.args[2], mirror.call_args.args[2]
         assert angles.shape == (8,) and angles.abs().max() <= math.pi and angles.unique().numel() == 8
+        assert coins.shape == (8,) and coins.dtype == torch.bool
+        # the mirror comes first: the turn receives the mirrored batch
+        assert turn.call_args.args[0][OBS_TCP_POSE] is not batch[OBS_TCP_POSE]
         policy.eval()
         policy.forward(batch)
-        assert turn.call_count == 1
+        assert turn.call_count == 1 and mirror.call_count == 1
 
 
-@pytest.mark.parametrize("mode", ["positions", "rigid"])
+@pytest.mark.parametrize("mode", ["positions", "rigid", "mirror"])
 def test_replay_rows_turn_as_the_lerobot_window_they_came_from(mode):
-    """The game turns D_E's replay rows (segments already encoded relative to the decision's TCP) exactly as
-    offline training turns the LeRobot window they were cut from."""
+    """The game turns (and mirrors) D_E's replay rows (segments already encoded relative to the decision's TCP)
+    exactly as offline training turns the LeRobot window they were cut from."""
     batch = _window()
     tcp0 = batch[OBS_TCP_POSE][:, 0]
     rows = {f"obs/{OBS_TCP_POSE}": tcp0, f"next_obs/{OBS_TCP_POSE}": batch[OBS_TCP_POSE][:, 1],
             f"obs/{OBS_ENV_STATE}": batch[OBS_ENV_STATE][:, 0], f"next_obs/{OBS_ENV_STATE}": batch[OBS_ENV_STATE][:, 1],
             "tau": actions_to_segment(batch[ACTION], tcp0, 0.1), "reward": torch.ones(1)}
     rows["subgoal"] = rows["tau"][:, -1]
-    angle = torch.tensor([0.7], dtype=torch.float64)
-    turned_rows, turned_batch = turn_rows(rows, LAYOUT, angle, mode), turn_batch(batch, LAYOUT, angle, mode)
+    if mode == "mirror":
+        coin = torch.tensor([True])
+        turned_rows, turned_batch = mirror_rows(rows, LAYOUT, coin), mirror_batch(batch, LAYOUT, coin)
+    else:
+        angle = torch.tensor([0.7], dtype=torch.float64)
+        turned_rows, turned_batch = turn_rows(rows, LAYOUT, angle, mode), turn_batch(batch, LAYOUT, angle, mode)
     torch.testing.assert_close(turned_rows["tau"], actions_to_segment(turned_batch[ACTION], turned_batch[OBS_TCP_POSE][:, 0], 0.1))
     torch.testing.assert_close(turned_rows["subgoal"], turned_rows["tau"][:, -1])
     for prefix, frame in (("obs/", 0), ("next_obs/", 1)):
         for key in (OBS_TCP_POSE, OBS_ENV_STATE):
-            torch.testing.assert_close(turned_rows[prefix + key], turned_batch[key][:, frame])
+            got, want = turned_rows[prefix + key], turned_batch[key][:, frame]
+            torch.testing.assert_close(got[..., :3], want[..., :3])
+            torch.testing.assert_close(se3.quaternion_to_matrix(got[..., 3:7]), se3.quaternion_to_matrix(want[..., 3:7]))
+            torch.testing.assert_close(got[..., 7:], want[..., 7:])  # the goal
     assert turned_rows["reward"] is rows["reward"]
 
 
 def test_the_game_turns_its_expert_rows_for_both_players(tmp_path, state_dataset_root):
-    """A checkpoint trained with yaw augmentation keeps it in the game: every Learner batch's D_E part and every
-    Teacher batch is turned (the online rows never are); `--yaw_augmentation=none` plays the demos as recorded."""
+    """A checkpoint trained with yaw and mirror augmentation keeps them in the game: every Learner batch's D_E part
+    and every Teacher batch is mirrored and turned (the online rows never are); `--yaw_augmentation=none
+    --mirror_augmentation=false` plays the demos as recorded."""
     from game_helpers import tiny_game
     from lerobot_magic.game.loop import Game
     import lerobot_magic.game.players as players
@@ -149,18 +203,21 @@ def test_the_game_turns_its_expert_rows_for_both_players(tmp_path, state_dataset
     ckpt = tmp_path / "offline"
     train(TrainConfig(dataset_root=state_dataset_root, output_dir=ckpt, steps=4, batch_size=8, num_demos=3, progress=False,
                       policy=MagicConfig(**TINY_POLICY, push_to_hub=False, absolute_xy=False, state_columns=[7, 8],
-                                         yaw_augmentation="positions")))
+                                         yaw_augmentation="positions", mirror_augmentation=True)))
     path = str(ckpt / "checkpoints" / "last" / "pretrained_model")
-    for setting, expect_turns in ((None, True), ("none", False)):
+    for setting, mirror, expect_moves in ((None, None, True), ("none", False, False)):
         cfg = tiny_game(tmp_path / f"game_{setting}", preset="A0", env_steps=120, yaw_augmentation=setting,
-                        dataset_root=state_dataset_root, num_demos=3)
+                        mirror_augmentation=mirror, dataset_root=state_dataset_root, num_demos=3)
         cfg.policy.path = path
-        with mock.patch.object(players, "turn_rows", wraps=players.turn_rows) as turn:
+        with (mock.patch.object(players, "turn_rows", wraps=players.turn_rows) as turn,
+              mock.patch.object(players, "mirror_rows", wraps=players.mirror_rows) as mirrors):
             game = Game(cfg)
             summary = game.run()
         updates = summary["learner_updates"]
         assert updates > 0 and game.policy.config.yaw_augmentation == (setting or "positions")
-        sizes = [call.args[0]["reward"].shape[0] for call in turn.call_args_list]
+        assert game.policy.config.mirror_augmentation == expect_moves
         n_demo = int(round(cfg.batch_size * cfg.demo_fraction))
         expected = updates * [n_demo] + updates * cfg.teacher_steps * [cfg.teacher_batch_size]
-        assert sorted(sizes) == (sorted(expected) if expect_turns else [])
+        for calls in (turn, mirrors):
+            sizes = [call.args[0]["reward"].shape[0] for call in calls.call_args_list]
+            assert sorted(sizes) == (sorted(expected) if expect_moves else [])

@@ -138,6 +138,9 @@ class GameConfig:
     # D_E rows turned about their hand by a random yaw for the Learner's and the Teacher's updates, as offline
     # (MagicConfig.yaw_augmentation: "none", "positions", "rigid"); None keeps the checkpoint's own setting.
     yaw_augmentation: str | None = None
+    # D_E rows mirrored with probability 1/2 in the vertical plane through their hand, before any turn, as offline
+    # (MagicConfig.mirror_augmentation); None keeps the checkpoint's own setting.
+    mirror_augmentation: bool | None = None
     # The critic the fql actor climbs (isfm: weighs by): None = Q_task where no Teacher shapes, Q_shaped otherwise
     # (the paper); "task" or "shaped" to choose, e.g. a Teacher-guided game whose actor ignores the inherited
     # offline Q_shaped (DESIGN.md "Holding a working policy in the game").

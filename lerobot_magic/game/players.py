@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from lerobot_magic.augmentation import random_angles, turn_rows
+from lerobot_magic.augmentation import mirror_rows, random_angles, random_mirrors, turn_rows
 from lerobot_magic.coupling import OutcomeTrial
 from lerobot_magic.envs.maniskill import OBS_IMAGES_PREFIX, OBS_TCP_POSE
 from lerobot_magic.game.config import GameConfig
@@ -245,9 +245,11 @@ class Players:
 
     # ------------------------------------------------------------------ Learner
     def expert_rows(self, rows: dict[str, Tensor], generator: torch.Generator | None = None) -> dict[str, Tensor]:
-        """D_E rows as the updates see them: turned about their hand by a random yaw when the policy's
-        `yaw_augmentation` says so (augmentation.py), as offline training turns the demos."""
+        """D_E rows as the updates see them: mirrored and turned about their hand when the policy's
+        `mirror_augmentation` / `yaw_augmentation` say so (augmentation.py), as offline training moves the demos."""
         c, n = self.policy.config, len(rows["reward"])
+        if n and c.mirror_augmentation:
+            rows = mirror_rows(rows, self.policy.env_state_layout, random_mirrors(n, generator=generator))
         if c.yaw_augmentation == "none" or n == 0:
             return rows
         angle = random_angles(n, c.yaw_augmentation_max, generator=generator)

@@ -108,6 +108,8 @@ def build_configs(game, policy_config, given_flags: Collection[str] | None = Non
         policy_values = {**policy_values, "critic_gradient_parts": game.critic_gradient_parts, "coupling_margin": None}
     if game.yaw_augmentation is not None:
         policy_values = {**policy_values, "yaw_augmentation": game.yaw_augmentation}
+    if game.mirror_augmentation is not None:
+        policy_values = {**policy_values, "mirror_augmentation": game.mirror_augmentation}
     # The fql actor improves the one-step policy, so that is the Brain that acts (and is evaluated).
     policy_config = replace(policy_config, **policy_values, warmup_steps=game.warmup_steps,
                             brain_actor="one_step" if game.actor == "fql" else "flow",

@@ -52,6 +52,10 @@ class MagicConfig(PreTrainedConfig):
     # (lerobot_magic/augmentation.py); needs absolute_xy=False. "none": the demos as recorded.
     yaw_augmentation: str = "none"
     yaw_augmentation_max: float = 3.141592653589793
+    # Offline training mirrors each demo window, with probability 1/2, in the vertical plane through its hand (before
+    # any yaw turn): the cube's yaw relative to the hand changes sign, so ten demos show twenty (augmentation.py;
+    # exact for a mirror-symmetric gripper and objects); needs absolute_xy=False.
+    mirror_augmentation: bool = False
     workspace_centre: list[float] | None = None  # mean TCP xyz of the training data (base frame, metres)
     vc1_weights: str | None = None  # local checkpoint path or Hub repo id for the "vc1" backbone
     vc1_freeze: bool = True  # keep the pretrained ViT frozen (VC-1's intended use)
@@ -151,7 +155,7 @@ class MagicConfig(PreTrainedConfig):
             raise ValueError(f"teacher_direction_time must be in (0, 1); got {self.teacher_direction_time}")
         if self.coupling_margin is not None and not 0.0 <= self.coupling_margin < 1.0:
             raise ValueError(f"coupling_margin must be None or in [0, 1); got {self.coupling_margin}")
-        check_augmentation(self.yaw_augmentation, self.yaw_augmentation_max, self.absolute_xy)
+        check_augmentation(self.yaw_augmentation, self.yaw_augmentation_max, self.absolute_xy, self.mirror_augmentation)
         if self.critic_gradient_parts not in CRITIC_GRADIENT_PARTS:
             raise ValueError(f"critic_gradient_parts must be one of {sorted(CRITIC_GRADIENT_PARTS)}; "
                              f"got {self.critic_gradient_parts!r}")
@@ -233,9 +237,10 @@ class MagicConfig(PreTrainedConfig):
         if self.eye_backbone != "state" and not self.camera_keys:
             raise ValueError(f"eye_backbone={self.eye_backbone!r} needs camera features observation.images.*; "
                              f"the dataset has {sorted(self.input_features)}")
-        if self.yaw_augmentation != "none" and self.eye_backbone != "state":
-            raise ValueError(f"yaw_augmentation={self.yaw_augmentation!r} turns states and commands, not images: "
-                             f"it needs eye_backbone='state'; got {self.eye_backbone!r}")
+        if (self.yaw_augmentation != "none" or self.mirror_augmentation) and self.eye_backbone != "state":
+            raise ValueError(f"yaw_augmentation={self.yaw_augmentation!r} / mirror_augmentation="
+                             f"{self.mirror_augmentation} move states and commands, not images: it needs "
+                             f"eye_backbone='state'; got {self.eye_backbone!r}")
         for key, ft in self.input_features.items():
             if ft.type is FeatureType.VISUAL and len(ft.shape) != 3:
                 raise ValueError(f"camera feature {key!r} must be (C, H, W); got {ft.shape}")

@@ -19,7 +19,7 @@ from torch import Tensor, nn
 
 from lerobot.policies.pretrained import PreTrainedPolicy
 
-from lerobot_magic.augmentation import random_angles, turn_batch
+from lerobot_magic.augmentation import mirror_batch, random_angles, random_mirrors, turn_batch
 from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_STATE, OBS_TCP_POSE
 from lerobot_magic.learner.brain import Brain
 from lerobot_magic.learner.critics import DualCritic
@@ -173,6 +173,8 @@ class MagicPolicy(PreTrainedPolicy):
             # loss for --sample_weighting would not mean what LeRobot assumes; say so instead of faking it.
             raise ValueError(f"MAGIC's forward supports reduction='mean' only (no --sample_weighting); got {reduction!r}")
         c = self.config
+        if self.training and c.mirror_augmentation:  # a fresh coin per row and step, before the turn (augmentation.py)
+            batch = mirror_batch(batch, self.env_state_layout, random_mirrors(batch[ACTION].shape[0], batch[ACTION].device))
         if self.training and c.yaw_augmentation != "none":  # a fresh turn per row and step (augmentation.py)
             angle = random_angles(batch[ACTION].shape[0], c.yaw_augmentation_max, batch[ACTION].device)
             batch = turn_batch(batch, self.env_state_layout, angle, c.yaw_augmentation)
