@@ -63,5 +63,50 @@ case $1 in
   gather_game) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_game --h1_against=A1 \
     --note="PickCube-v1, 10 clean demos, the positions recipe with mirror_augmentation=true (3000 offline steps); the game's defaults, D_E mirrored and turned as offline; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_mirror_commands.sh (report, extend)." \
     --runs="{\"A0\": \"$G/A0_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}" ;;
+  gather_offline) .venv/bin/python - <<'PY'
+import json, os
+import matplotlib
+import numpy as np
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+groups = {"report (training seeds 0-2, evaluation seeds 3e6)": [0, 1, 2],
+          "held out (training seeds 3-5, evaluation seeds 5e6)": [3, 4, 5]}
+recipes = {"positions": "outputs/yaw_aug/positions_s{}", "positions + mirror": "outputs/mirror/mirror_s{}"}
+out = {"task": "PickCube-v1", "dataset": "outputs/datasets/pickcube_10 (10 clean demos, collection seed 0)",
+       "steps": 3000, "eval_episodes": 50,
+       "recipe": "--policy.absolute_xy=false --policy.state_columns=[7,8] --policy.yaw_augmentation=positions "
+                 "[--policy.mirror_augmentation=true]; positions runs from pickcube_yaw_aug_commands.sh (offline, heldout)",
+       "tuning (training seeds 0 / 1, evaluation seeds 1e6)": {"positions": [0.78, 0.78], "positions + mirror": [
+           json.load(open(f"outputs/mirror/tune_mirror_s{s}/summary.json"))["success_once"] for s in (0, 1)]},
+       "command": "bash docs/results/pickcube_mirror_commands.sh report (two lanes), then ... gather_offline",
+       "groups": {}}
+for g, seeds in groups.items():
+    if not all(os.path.exists(recipes["positions + mirror"].format(s) + "/summary.json") for s in seeds):
+        continue
+    out["groups"][g] = {}
+    for name, pattern in recipes.items():
+        runs = [json.load(open(pattern.format(s) + "/summary.json")) for s in seeds]
+        out["groups"][g][name] = {k: {"mean": float(np.mean([r[k] for r in runs])), "std": float(np.std([r[k] for r in runs])),
+                                      "per_seed": [r[k] for r in runs]} for k in ("success_once", "success_at_end")}
+        out["groups"][g][name]["train_s"] = [r["train_s"] for r in runs]
+        out["groups"][g][name]["eval_seed"] = runs[0]["eval_seed"]
+json.dump(out, open("docs/results/pickcube_mirror_offline.json", "w"), indent=2)
+fig, axes = plt.subplots(1, len(out["groups"]), figsize=(4.2 * len(out["groups"]), 3.3), squeeze=False)
+for ax, (g, rows) in zip(axes[0], out["groups"].items()):
+    x = np.arange(len(rows))
+    for i, k in enumerate(("success_once", "success_at_end")):
+        ax.bar(x + (i - 0.5) * 0.38, [r[k]["mean"] * 100 for r in rows.values()], 0.38,
+               yerr=[r[k]["std"] * 100 for r in rows.values()], capsize=4, label=k)
+        for j, r in enumerate(rows.values()):
+            ax.scatter([x[j] + (i - 0.5) * 0.38] * len(r[k]["per_seed"]), [v * 100 for v in r[k]["per_seed"]], color="k", s=8, zorder=3)
+    ax.axhline(95, color="r", lw=0.8, ls="--")
+    ax.set_xticks(x, list(rows), fontsize=8); ax.set_ylim(0, 100); ax.set_ylabel("success (%)")
+    ax.set_title(g, fontsize=7); ax.grid(alpha=0.3, axis="y"); ax.legend(fontsize=7, loc="lower right")
+fig.suptitle("PickCube-v1 offline from 10 demos, 3000 steps, 50 unseen episodes per seed", fontsize=8)
+fig.tight_layout(); fig.savefig("docs/results/pickcube_mirror_offline.png", dpi=120)
+for g, rows in out["groups"].items():
+    print(g, {n: {k: (round(v["mean"] * 100, 1), round(v["std"] * 100, 1), v["per_seed"]) for k, v in r.items() if k.startswith("success")} for n, r in rows.items()})
+PY
+  ;;
   *) echo "usage: $0 probe|report|extend|gather_offline|gather_game" >&2; exit 2 ;;
 esac
