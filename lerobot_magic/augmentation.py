@@ -21,8 +21,8 @@ fail where the hand must turn further than any demo turned it, DESIGN.md "Mirror
 plane through the hand (along the base's x axis; after it, a turn makes the plane any vertical one) flips that
 relative yaw's sign: M = diag(1, -1, 1) maps positions p -> M p about the hand and orientations R -> M R M, which is
 a rotation again (a reflection on both sides), the mirrored hand with its two fingers swapped. Exact for a parallel
-gripper whose jaws are mirror images (the Panda's, the SO-101's) and mirror-symmetric objects (cubes, pegs, spheres);
-not for a charger's asymmetric plug or a scene with writing.
+gripper whose jaws are mirror images (the Panda's) and mirror-symmetric objects (cubes, pegs, spheres); not for the
+SO-101's fixed and moving jaw (the mirror swaps which one moves), a charger's asymmetric plug or a scene with writing.
 
 The arm's joint angles are not turned, so both need `absolute_xy=False` (the configuration refuses otherwise) and
 `state_columns` of the gripper only (not checked: a column's name does not say finger or joint), or the joints would

@@ -12,15 +12,19 @@
 # env steps), then training seeds 3-5 held out on evaluation seeds 5 000 000...; `extend` resumes each game to 50 000:
 #   bash docs/results/pickcube_mirror_commands.sh report [& ... report &], then ... gather_offline, ... gather_game
 #   bash docs/results/pickcube_mirror_commands.sh extend [& ... extend &], then ... gather_game
+# Another ten demos (collection seeds 7000..., which no run above saw; outputs/datasets/pickcube_10x), positions alone
+# and with the mirror, training seed 0, evaluation seeds 5 000 000..., 50 episodes (`external`, before `extend` in
+# the session's queue):
+#   bash docs/results/pickcube_mirror_commands.sh external [& ... external &], then ... gather_offline
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue, OMP_NUM_THREADS=1, D
 C=outputs/mirror/claims G=outputs/mirror/games
 mkdir -p $C $G
 learner() { echo outputs/mirror/$1_s$2; }  # name seed
-train_mirror() {  # name seed eval_seed mirror(true|false)
+train_mirror() {  # name seed eval_seed mirror(true|false) [dataset, default pickcube_10]
   local out=$(learner $1 $2)
   [ -f $out/summary.json ] && return
   rm -rf $out
-  .venv/bin/magic-train --dataset_root=$D/pickcube_10 --num_demos=10 --output_dir=$out --steps=3000 --num_threads=1 \
+  .venv/bin/magic-train --dataset_root=$D/${5:-pickcube_10} --num_demos=10 --output_dir=$out --steps=3000 --num_threads=1 \
     --seed=$2 --task=PickCube-v1 --eval_episodes=50 --eval_seed=$3 --progress=false --policy.absolute_xy=false \
     '--policy.state_columns=[7,8]' --policy.yaw_augmentation=positions --policy.mirror_augmentation=$4 \
     > outputs/logs/mirror_$1_s$2.log 2>&1
@@ -49,16 +53,19 @@ job() {
     tune_mirror_s*) train_mirror $m $s 1000000 true ;;
     tune_positions_s*) train_mirror $m $s 1000000 false ;;
     mirror_s*) train_mirror mirror $s $([ $s -ge 3 ] && echo 5000000 || echo 3000000) true ;;
+    c10x) collect pickcube_10x 10 --seed=7000 ;;  # the lib's collect; the later --seed wins
+    x_positions_s*|x_mirror_s*) train_mirror $m $s 5000000 $([ $m = x_mirror ] && echo true || echo false) pickcube_10x ;;
     G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
     X*_A0_s*|X*_A1_s*) m=${m#X}; extend ${m#*_} $s ${m%%_*} ;;
     *) echo "no job named $1" >&2; return 2 ;;
   esac
 }
-deps() { case $1 in c10) ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|c10x) ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
 case $1 in
   probe) run_queue c10 tune_mirror_s0 tune_mirror_s1 tune_positions_s1 ;;
   report) run_queue c10 mirror_s0 mirror_s1 mirror_s2 G_A0_s0 G_A1_s0 G_A0_s1 G_A1_s1 G_A0_s2 G_A1_s2 \
     mirror_s3 mirror_s4 mirror_s5 ;;
+  external) run_queue c10x x_positions_s0 x_mirror_s0 ;;
   extend) run_queue X50000_A0_s0 X50000_A1_s0 X50000_A0_s1 X50000_A1_s1 X50000_A0_s2 X50000_A1_s2 ;;
   gather_game) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_game --h1_against=A1 \
     --note="PickCube-v1, 10 clean demos, the positions recipe with mirror_augmentation=true (3000 offline steps); the game's defaults, D_E mirrored and turned as offline; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_mirror_commands.sh (report, extend)." \
@@ -69,19 +76,21 @@ import matplotlib
 import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-groups = {"report (training seeds 0-2, evaluation seeds 3e6)": [0, 1, 2],
-          "held out (training seeds 3-5, evaluation seeds 5e6)": [3, 4, 5]}
-recipes = {"positions": "outputs/yaw_aug/positions_s{}", "positions + mirror": "outputs/mirror/mirror_s{}"}
+groups = {"report (training seeds 0-2, evaluation seeds 3e6)": ([0, 1, 2], ""),
+          "held out (training seeds 3-5, evaluation seeds 5e6)": ([3, 4, 5], ""),
+          "another 10 demos (pickcube_10x, training seed 0, evaluation seeds 5e6)": ([0], "x")}
 out = {"task": "PickCube-v1", "dataset": "outputs/datasets/pickcube_10 (10 clean demos, collection seed 0)",
        "steps": 3000, "eval_episodes": 50,
        "recipe": "--policy.absolute_xy=false --policy.state_columns=[7,8] --policy.yaw_augmentation=positions "
                  "[--policy.mirror_augmentation=true]; positions runs from pickcube_yaw_aug_commands.sh (offline, heldout)",
        "tuning (training seeds 0 / 1, evaluation seeds 1e6)": {"positions": [0.78, 0.78], "positions + mirror": [
            json.load(open(f"outputs/mirror/tune_mirror_s{s}/summary.json"))["success_once"] for s in (0, 1)]},
-       "command": "bash docs/results/pickcube_mirror_commands.sh report (two lanes), then ... gather_offline",
+       "command": "bash docs/results/pickcube_mirror_commands.sh report (two lanes), ... external, then ... gather_offline",
        "groups": {}}
-for g, seeds in groups.items():
-    if not all(os.path.exists(recipes["positions + mirror"].format(s) + "/summary.json") for s in seeds):
+for g, (seeds, x) in groups.items():
+    recipes = ({"positions": "outputs/mirror/x_positions_s{}", "positions + mirror": "outputs/mirror/x_mirror_s{}"} if x
+               else {"positions": "outputs/yaw_aug/positions_s{}", "positions + mirror": "outputs/mirror/mirror_s{}"})
+    if not all(os.path.exists(p.format(s) + "/summary.json") for p in recipes.values() for s in seeds):
         continue
     out["groups"][g] = {}
     for name, pattern in recipes.items():
