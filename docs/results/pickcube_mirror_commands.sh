@@ -16,6 +16,10 @@
 # and with the mirror, training seed 0, evaluation seeds 5 000 000..., 50 episodes (`external`, before `extend` in
 # the session's queue):
 #   bash docs/results/pickcube_mirror_commands.sh external [& ... external &], then ... gather_offline
+# In the same lanes after it: StackCube-v1 from its first 10 demos with the mirror (pickcube_yaw_aug_commands.sh's
+# stack_probe recipe: positions alone 88 % / success_at_end 52 on the tuning seeds) and where the three report Learners
+# still fail (benchmarks/failure_modes.py, the 50 tuning scenes from 1e6 of the positions Learners' failure modes):
+#   bash docs/results/pickcube_mirror_commands.sh external  (runs c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0 fm)
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue, OMP_NUM_THREADS=1, D
 C=outputs/mirror/claims G=outputs/mirror/games
 mkdir -p $C $G
@@ -55,17 +59,24 @@ job() {
     mirror_s*) train_mirror mirror $s $([ $s -ge 3 ] && echo 5000000 || echo 3000000) true ;;
     c10x) collect pickcube_10x 10 --seed=7000 ;;  # the lib's collect; the later --seed wins
     x_positions_s*|x_mirror_s*) train_mirror $m $s 5000000 $([ $m = x_mirror ] && echo true || echo false) pickcube_10x ;;
+    stack10_mirror_s0) [ -f outputs/mirror/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/stack_100 \
+      --num_demos=10 --output_dir=outputs/mirror/$1 --steps=3000 --num_threads=1 --seed=0 --task=StackCube-v1 \
+      --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
+      --policy.yaw_augmentation=positions --policy.mirror_augmentation=true > outputs/logs/mirror_$1.log 2>&1 ;;
+    fm) [ -f docs/results/pickcube_mirror_failure_modes.json ] || .venv/bin/python benchmarks/failure_modes.py \
+      --episodes=50 --name=pickcube_mirror_failure_modes --checkpoints="[$(for s in 0 1 2; do printf '%s,' \
+      $(learner mirror $s)/checkpoints/last/pretrained_model; done | sed 's/,$//')]" > outputs/logs/mirror_fm.log 2>&1 ;;
     G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
     X*_A0_s*|X*_A1_s*) m=${m#X}; extend ${m#*_} $s ${m%%_*} ;;
     *) echo "no job named $1" >&2; return 2 ;;
   esac
 }
-deps() { case $1 in c10|c10x) ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|c10x|stack10_*) ;; fm) echo mirror_s0 mirror_s1 mirror_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
 case $1 in
   probe) run_queue c10 tune_mirror_s0 tune_mirror_s1 tune_positions_s1 ;;
   report) run_queue c10 mirror_s0 mirror_s1 mirror_s2 G_A0_s0 G_A1_s0 G_A0_s1 G_A1_s1 G_A0_s2 G_A1_s2 \
     mirror_s3 mirror_s4 mirror_s5 ;;
-  external) run_queue c10x x_positions_s0 x_mirror_s0 ;;
+  external) run_queue c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0 fm ;;
   extend) run_queue X50000_A0_s0 X50000_A1_s0 X50000_A0_s1 X50000_A1_s1 X50000_A0_s2 X50000_A1_s2 ;;
   gather_game) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_game --h1_against=A1 \
     --note="PickCube-v1, 10 clean demos, the positions recipe with mirror_augmentation=true (3000 offline steps); the game's defaults, D_E mirrored and turned as offline; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_mirror_commands.sh (report, extend)." \
