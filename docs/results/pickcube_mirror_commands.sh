@@ -17,9 +17,12 @@
 # the session's queue):
 #   bash docs/results/pickcube_mirror_commands.sh external [& ... external &], then ... gather_offline
 # In the same lanes after it: StackCube-v1 from its first 10 demos with the mirror (pickcube_yaw_aug_commands.sh's
-# stack_probe recipe: positions alone 88 % / success_at_end 52 on the tuning seeds) and where the three report Learners
-# still fail (benchmarks/failure_modes.py, the 50 tuning scenes from 1e6 of the positions Learners' failure modes):
-#   bash docs/results/pickcube_mirror_commands.sh external  (runs c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0 fm)
+# stack_probe recipe: positions alone 88 % / success_at_end 52 on the tuning seeds):
+#   bash docs/results/pickcube_mirror_commands.sh external  (runs c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0)
+# The games' 30 report episodes start at 100 %, so the offline Learners and the games at 20k are evaluated again on 100
+# fresh scenes (evaluation seeds 7 000 000..., which nothing above saw) with benchmarks/failure_modes.py (success and,
+# per episode, the grasp and the scene), then gathered:
+#   bash docs/results/pickcube_mirror_commands.sh fine [& ... fine &], then ... gather_fine
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue, OMP_NUM_THREADS=1, D
 C=outputs/mirror/claims G=outputs/mirror/games
 mkdir -p $C $G
@@ -63,20 +66,60 @@ job() {
       --num_demos=10 --output_dir=outputs/mirror/$1 --steps=3000 --num_threads=1 --seed=0 --task=StackCube-v1 \
       --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
       --policy.yaw_augmentation=positions --policy.mirror_augmentation=true > outputs/logs/mirror_$1.log 2>&1 ;;
-    fm) [ -f docs/results/pickcube_mirror_failure_modes.json ] || .venv/bin/python benchmarks/failure_modes.py \
-      --episodes=50 --name=pickcube_mirror_failure_modes --checkpoints="[$(for s in 0 1 2; do printf '%s,' \
-      $(learner mirror $s)/checkpoints/last/pretrained_model; done | sed 's/,$//')]" > outputs/logs/mirror_fm.log 2>&1 ;;
+    fine_offline|fine_A0|fine_A1) [ -f outputs/mirror/fine/$1.json ] || .venv/bin/python benchmarks/failure_modes.py \
+      --episodes=100 --seed=7000000 --output_dir=outputs/mirror/fine --name=$1 --checkpoints="[$(for s in 0 1 2; do
+        [ $1 = fine_offline ] && printf '%s,' $(learner mirror $s)/checkpoints/last/pretrained_model \
+                              || printf '%s,' $G/${1#fine_}_s$s/checkpoints/000020000/pretrained_model; done | sed 's/,$//')]" \
+      > outputs/logs/mirror_$1.log 2>&1 ;;
     G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
     X*_A0_s*|X*_A1_s*) m=${m#X}; extend ${m#*_} $s ${m%%_*} ;;
     *) echo "no job named $1" >&2; return 2 ;;
   esac
 }
-deps() { case $1 in c10|c10x|stack10_*) ;; fm) echo mirror_s0 mirror_s1 mirror_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|c10x|stack10_*) ;; fine_offline) echo mirror_s0 mirror_s1 mirror_s2 ;; fine_A*) echo G_${1#fine_}_s0 G_${1#fine_}_s1 G_${1#fine_}_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
 case $1 in
   probe) run_queue c10 tune_mirror_s0 tune_mirror_s1 tune_positions_s1 ;;
   report) run_queue c10 mirror_s0 mirror_s1 mirror_s2 G_A0_s0 G_A1_s0 G_A0_s1 G_A1_s1 G_A0_s2 G_A1_s2 \
     mirror_s3 mirror_s4 mirror_s5 ;;
-  external) run_queue c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0 fm ;;
+  external) run_queue c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0 ;;
+  fine) run_queue fine_offline fine_A0 fine_A1 ;;
+  gather_fine) .venv/bin/python - <<'PY'
+import json
+import matplotlib
+import numpy as np
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+groups = {"offline": "fine_offline", "A0 at 20k": "fine_A0", "A1 at 20k": "fine_A1"}
+out = {"task": "PickCube-v1", "episodes": 100, "eval_seed": 7000000, "seeds": [0, 1, 2],
+       "command": "bash docs/results/pickcube_mirror_commands.sh fine (two lanes), then ... gather_fine", "groups": {}}
+for label, name in groups.items():
+    d = json.load(open(f"outputs/mirror/fine/{name}.json"))
+    per = []
+    for ck, run in d["checkpoints"].items():
+        eps = run["episodes"]
+        fails = [e for e in eps if not e["success"]]
+        per.append({"checkpoint": ck, "success_once": float(np.mean([e["success"] for e in eps])),
+                    "failures": len(fails), "failures_after_grasping": sum(e["grasped"] for e in fails),
+                    "failed_seeds": [e["seed"] for e in fails]})
+    sr = [p["success_once"] for p in per]
+    out["groups"][label] = {"success_once_mean": float(np.mean(sr)), "success_once_std": float(np.std(sr)), "per_seed": per}
+json.dump(out, open("docs/results/pickcube_mirror_fine_eval.json", "w"), indent=2)
+fig, ax = plt.subplots(figsize=(4.5, 3.2))
+labels = list(out["groups"])
+ax.bar(range(3), [out["groups"][l]["success_once_mean"] * 100 for l in labels],
+       yerr=[out["groups"][l]["success_once_std"] * 100 for l in labels], capsize=4, color=["grey", "C0", "C1"])
+for i, l in enumerate(labels):
+    ax.scatter([i] * 3, [p["success_once"] * 100 for p in out["groups"][l]["per_seed"]], color="k", s=10, zorder=3)
+ax.axhline(95, color="r", lw=0.8, ls="--"); ax.set_xticks(range(3), labels); ax.set_ylim(80, 100.5)
+ax.set_ylabel("success_once (%)"); ax.grid(alpha=0.3, axis="y")
+ax.set_title("PickCube-v1 from 10 demos (positions + mirror), 3 seeds x 100 fresh scenes from 7e6", fontsize=7)
+fig.tight_layout(); fig.savefig("docs/results/pickcube_mirror_fine_eval.png", dpi=120)
+for l in labels:
+    g = out["groups"][l]
+    print(l, round(g["success_once_mean"] * 100, 1), round(g["success_once_std"] * 100, 1), [p["success_once"] for p in g["per_seed"]],
+          "failures after grasping", [f'{p["failures_after_grasping"]}/{p["failures"]}' for p in g["per_seed"]])
+PY
+  ;;
   extend) run_queue X50000_A0_s0 X50000_A1_s0 X50000_A0_s1 X50000_A1_s1 X50000_A0_s2 X50000_A1_s2 ;;
   gather_game) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_game --h1_against=A1 \
     --note="PickCube-v1, 10 clean demos, the positions recipe with mirror_augmentation=true (3000 offline steps); the game's defaults, D_E mirrored and turned as offline; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_mirror_commands.sh (report, extend)." \
