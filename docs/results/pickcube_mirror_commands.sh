@@ -23,6 +23,10 @@
 # fresh scenes (evaluation seeds 7 000 000..., which nothing above saw) with benchmarks/failure_modes.py (success and,
 # per episode, the grasp and the scene), then gathered:
 #   bash docs/results/pickcube_mirror_commands.sh fine [& ... fine &], then ... gather_fine
+# Fewer demos (probe: the first 5 of pickcube_10, training seed 0, tuning seeds 1 000 000..., 50 episodes), positions
+# alone and with the mirror, then the game from the mirror Learner (A0 and A1, 10 000 env steps, 30 tuning episodes every
+# 5000), where the offline policy may leave the game room to help:
+#   bash docs/results/pickcube_mirror_commands.sh few [& ... few &]
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue, OMP_NUM_THREADS=1, D
 C=outputs/mirror/claims G=outputs/mirror/games
 mkdir -p $C $G
@@ -71,18 +75,29 @@ job() {
         [ $1 = fine_offline ] && printf '%s,' $(learner mirror $s)/checkpoints/last/pretrained_model \
                               || printf '%s,' $G/${1#fine_}_s$s/checkpoints/000020000/pretrained_model; done | sed 's/,$//')]" \
       > outputs/logs/mirror_$1.log 2>&1 ;;
+    n5_positions_s0|n5_mirror_s0) [ -f outputs/mirror/$1/summary.json ] || .venv/bin/magic-train \
+      --dataset_root=$D/pickcube_10 --num_demos=5 --output_dir=outputs/mirror/$1 --steps=3000 --num_threads=1 --seed=0 \
+      --task=PickCube-v1 --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false \
+      '--policy.state_columns=[7,8]' --policy.yaw_augmentation=positions \
+      --policy.mirror_augmentation=$([ $m = n5_mirror ] && echo true || echo false) > outputs/logs/mirror_$1.log 2>&1 ;;
+    G5_A0_s0|G5_A1_s0) [ -f $G/n5_${m#G5_}_s0/summary.json ] || .venv/bin/magic-finetune \
+      --policy.path=outputs/mirror/n5_mirror_s0/checkpoints/last/pretrained_model --dataset_root=$D/pickcube_10 \
+      --dataset_repo_id=local/pickcube_10 --num_demos=5 --eval_episodes=30 --rerun=off --progress=false --env_steps=10000 \
+      --eval_freq=5000 --eval_seed=1000000 --preset=${m#G5_} --seed=0 --output_dir=$G/n5_${m#G5_}_s0 \
+      > outputs/logs/mirror_game_n5_${m#G5_}_s0.log 2>&1 ;;
     G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
     X*_A0_s*|X*_A1_s*) m=${m#X}; extend ${m#*_} $s ${m%%_*} ;;
     *) echo "no job named $1" >&2; return 2 ;;
   esac
 }
-deps() { case $1 in c10|c10x|stack10_*) ;; fine_offline) echo mirror_s0 mirror_s1 mirror_s2 ;; fine_A*) echo G_${1#fine_}_s0 G_${1#fine_}_s1 G_${1#fine_}_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|c10x|stack10_*|n5_*) ;; G5_*) echo n5_mirror_s0 ;; fine_offline) echo mirror_s0 mirror_s1 mirror_s2 ;; fine_A*) echo G_${1#fine_}_s0 G_${1#fine_}_s1 G_${1#fine_}_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
 case $1 in
   probe) run_queue c10 tune_mirror_s0 tune_mirror_s1 tune_positions_s1 ;;
   report) run_queue c10 mirror_s0 mirror_s1 mirror_s2 G_A0_s0 G_A1_s0 G_A0_s1 G_A1_s1 G_A0_s2 G_A1_s2 \
     mirror_s3 mirror_s4 mirror_s5 ;;
   external) run_queue c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0 ;;
   fine) run_queue fine_offline fine_A0 fine_A1 ;;
+  few) run_queue n5_positions_s0 n5_mirror_s0 G5_A0_s0 G5_A1_s0 ;;
   gather_fine) .venv/bin/python - <<'PY'
 import json
 import matplotlib
