@@ -127,7 +127,7 @@ for i, l in enumerate(labels):
     ax.scatter([i] * 3, [p["success_once"] * 100 for p in out["groups"][l]["per_seed"]], color="k", s=10, zorder=3)
 ax.axhline(95, color="r", lw=0.8, ls="--"); ax.set_xticks(range(3), labels); ax.set_ylim(80, 100.5)
 ax.set_ylabel("success_once (%)"); ax.grid(alpha=0.3, axis="y")
-ax.set_title("PickCube-v1 from 10 demos (positions + mirror), 3 seeds x 100 fresh scenes from 7e6", fontsize=7)
+ax.set_title("PickCube-v1 from 10 demos (positions + mirror)\n3 seeds x 100 fresh scenes from 7e6", fontsize=8)
 fig.tight_layout(); fig.savefig("docs/results/pickcube_mirror_fine_eval.png", dpi=120)
 for l in labels:
     g = out["groups"][l]
