@@ -26,7 +26,7 @@
 # Fewer demos (probe: the first 5 of pickcube_10, training seed 0, tuning seeds 1 000 000..., 50 episodes), positions
 # alone and with the mirror, then the game from the mirror Learner (A0 and A1, 10 000 env steps, 30 tuning episodes every
 # 5000), where the offline policy may leave the game room to help:
-#   bash docs/results/pickcube_mirror_commands.sh few [& ... few &]
+#   bash docs/results/pickcube_mirror_commands.sh few [& ... few &], then ... gather_few
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue, OMP_NUM_THREADS=1, D
 C=outputs/mirror/claims G=outputs/mirror/games
 mkdir -p $C $G
@@ -98,6 +98,24 @@ case $1 in
   external) run_queue c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0 ;;
   fine) run_queue fine_offline fine_A0 fine_A1 ;;
   few) run_queue n5_positions_s0 n5_mirror_s0 G5_A0_s0 G5_A1_s0 ;;
+  gather_few) .venv/bin/python - <<'PY'
+import json
+offline = {m: {k: json.load(open(f"outputs/mirror/n5_{m}_s0/summary.json"))[k] for k in ("success_once", "success_at_end")}
+           for m in ("positions", "mirror")}
+games = {}
+for p in ("A0", "A1"):
+    d = json.load(open(f"outputs/mirror/games/n5_{p}_s0/summary.json"))
+    games[p] = {"curve": [[e["env_step"], e["success_once"], e["success_at_end"]] for e in d["evals"]],
+                "env_steps_per_s": d["env_steps_per_s"], "learner_updates": d["learner_updates"], "beta": d.get("beta")}
+out = {"task": "PickCube-v1", "dataset": "the first 5 demos of outputs/datasets/pickcube_10", "training_seed": 0,
+       "offline": {"eval_seed": 1000000, "eval_episodes": 50, "steps": 3000, "recipes": offline},
+       "game": {"from": "the n5 mirror Learner", "env_steps": 10000, "eval_seed": 1000000, "eval_episodes": 30,
+                "curve_columns": ["env_step", "success_once", "success_at_end"], "presets": games},
+       "command": "bash docs/results/pickcube_mirror_commands.sh few (two lanes), then ... gather_few"}
+json.dump(out, open("docs/results/pickcube_mirror_few.json", "w"), indent=2)
+print(json.dumps(out)[:800])
+PY
+  ;;
   gather_fine) .venv/bin/python - <<'PY'
 import json
 import matplotlib
