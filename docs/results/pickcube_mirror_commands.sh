@@ -23,7 +23,7 @@
 # fresh scenes (evaluation seeds 7 000 000..., which nothing above saw) with benchmarks/failure_modes.py (success and,
 # per episode, the grasp and the scene), then gathered:
 #   bash docs/results/pickcube_mirror_commands.sh fine [& ... fine &], then ... gather_fine
-# Fewer demos (probe: the first 5 of pickcube_10, training seed 0, tuning seeds 1 000 000..., 50 episodes), positions
+# Fewer demos (probe: the first 5 of pickcube_10, training seeds 0 and 1, tuning seeds 1 000 000..., 50 episodes), positions
 # alone and with the mirror, then the game from the mirror Learner (A0 and A1, 10 000 env steps, 30 tuning episodes every
 # 5000), where the offline policy may leave the game room to help:
 #   bash docs/results/pickcube_mirror_commands.sh few [& ... few &], then ... gather_few
@@ -75,8 +75,8 @@ job() {
         [ $1 = fine_offline ] && printf '%s,' $(learner mirror $s)/checkpoints/last/pretrained_model \
                               || printf '%s,' $G/${1#fine_}_s$s/checkpoints/000020000/pretrained_model; done | sed 's/,$//')]" \
       > outputs/logs/mirror_$1.log 2>&1 ;;
-    n5_positions_s0|n5_mirror_s0) [ -f outputs/mirror/$1/summary.json ] || .venv/bin/magic-train \
-      --dataset_root=$D/pickcube_10 --num_demos=5 --output_dir=outputs/mirror/$1 --steps=3000 --num_threads=1 --seed=0 \
+    n5_positions_s*|n5_mirror_s*) [ -f outputs/mirror/$1/summary.json ] || .venv/bin/magic-train \
+      --dataset_root=$D/pickcube_10 --num_demos=5 --output_dir=outputs/mirror/$1 --steps=3000 --num_threads=1 --seed=$s \
       --task=PickCube-v1 --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false \
       '--policy.state_columns=[7,8]' --policy.yaw_augmentation=positions \
       --policy.mirror_augmentation=$([ $m = n5_mirror ] && echo true || echo false) > outputs/logs/mirror_$1.log 2>&1 ;;
@@ -97,17 +97,17 @@ case $1 in
     mirror_s3 mirror_s4 mirror_s5 ;;
   external) run_queue c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0 ;;
   fine) run_queue fine_offline fine_A0 fine_A1 ;;
-  few) run_queue n5_positions_s0 n5_mirror_s0 G5_A0_s0 G5_A1_s0 ;;
+  few) run_queue n5_positions_s0 n5_mirror_s0 G5_A0_s0 G5_A1_s0 n5_positions_s1 n5_mirror_s1 ;;
   gather_few) .venv/bin/python - <<'PY'
-import json
-offline = {m: {k: json.load(open(f"outputs/mirror/n5_{m}_s0/summary.json"))[k] for k in ("success_once", "success_at_end")}
-           for m in ("positions", "mirror")}
+import json, os
+offline = {m: {f"seed {s}": {k: json.load(open(f"outputs/mirror/n5_{m}_s{s}/summary.json"))[k] for k in ("success_once", "success_at_end")}
+               for s in (0, 1) if os.path.exists(f"outputs/mirror/n5_{m}_s{s}/summary.json")} for m in ("positions", "mirror")}
 games = {}
 for p in ("A0", "A1"):
     d = json.load(open(f"outputs/mirror/games/n5_{p}_s0/summary.json"))
     games[p] = {"curve": [[e["env_step"], e["success_once"], e["success_at_end"]] for e in d["evals"]],
                 "env_steps_per_s": d["env_steps_per_s"], "learner_updates": d["learner_updates"], "beta": d.get("beta")}
-out = {"task": "PickCube-v1", "dataset": "the first 5 demos of outputs/datasets/pickcube_10", "training_seed": 0,
+out = {"task": "PickCube-v1", "dataset": "the first 5 demos of outputs/datasets/pickcube_10", "game_training_seed": 0,
        "offline": {"eval_seed": 1000000, "eval_episodes": 50, "steps": 3000, "recipes": offline},
        "game": {"from": "the n5 mirror Learner", "env_steps": 10000, "eval_seed": 1000000, "eval_episodes": 30,
                 "curve_columns": ["env_step", "success_once", "success_at_end"], "presets": games},
