@@ -31,12 +31,12 @@ source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue, OMP_NUM_THREADS=1
 C=outputs/mirror/claims G=outputs/mirror/games
 mkdir -p $C $G
 learner() { echo outputs/mirror/$1_s$2; }  # name seed
-train_mirror() {  # name seed eval_seed mirror(true|false) [dataset, default pickcube_10]
+train_mirror() {  # name seed eval_seed mirror(true|false) [dataset num_demos task, default pickcube_10 10 PickCube-v1]
   local out=$(learner $1 $2)
   [ -f $out/summary.json ] && return
   rm -rf $out
-  .venv/bin/magic-train --dataset_root=$D/${5:-pickcube_10} --num_demos=10 --output_dir=$out --steps=3000 --num_threads=1 \
-    --seed=$2 --task=PickCube-v1 --eval_episodes=50 --eval_seed=$3 --progress=false --policy.absolute_xy=false \
+  .venv/bin/magic-train --dataset_root=$D/${5:-pickcube_10} --num_demos=${6:-10} --output_dir=$out --steps=3000 \
+    --num_threads=1 --seed=$2 --task=${7:-PickCube-v1} --eval_episodes=50 --eval_seed=$3 --progress=false --policy.absolute_xy=false \
     '--policy.state_columns=[7,8]' --policy.yaw_augmentation=positions --policy.mirror_augmentation=$4 \
     > outputs/logs/mirror_$1_s$2.log 2>&1
 }
@@ -66,20 +66,13 @@ job() {
     mirror_s*) train_mirror mirror $s $([ $s -ge 3 ] && echo 5000000 || echo 3000000) true ;;
     c10x) collect pickcube_10x 10 --seed=7000 ;;  # the lib's collect; the later --seed wins
     x_positions_s*|x_mirror_s*) train_mirror $m $s 5000000 $([ $m = x_mirror ] && echo true || echo false) pickcube_10x ;;
-    stack10_mirror_s0) [ -f outputs/mirror/$1/summary.json ] || .venv/bin/magic-train --dataset_root=$D/stack_100 \
-      --num_demos=10 --output_dir=outputs/mirror/$1 --steps=3000 --num_threads=1 --seed=0 --task=StackCube-v1 \
-      --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false '--policy.state_columns=[7,8]' \
-      --policy.yaw_augmentation=positions --policy.mirror_augmentation=true > outputs/logs/mirror_$1.log 2>&1 ;;
+    stack10_mirror_s0) train_mirror $m $s 1000000 true stack_100 10 StackCube-v1 ;;
     fine_offline|fine_A0|fine_A1) [ -f outputs/mirror/fine/$1.json ] || .venv/bin/python benchmarks/failure_modes.py \
       --episodes=100 --seed=7000000 --output_dir=outputs/mirror/fine --name=$1 --checkpoints="[$(for s in 0 1 2; do
         [ $1 = fine_offline ] && printf '%s,' $(learner mirror $s)/checkpoints/last/pretrained_model \
                               || printf '%s,' $G/${1#fine_}_s$s/checkpoints/000020000/pretrained_model; done | sed 's/,$//')]" \
       > outputs/logs/mirror_$1.log 2>&1 ;;
-    n5_positions_s*|n5_mirror_s*) [ -f outputs/mirror/$1/summary.json ] || .venv/bin/magic-train \
-      --dataset_root=$D/pickcube_10 --num_demos=5 --output_dir=outputs/mirror/$1 --steps=3000 --num_threads=1 --seed=$s \
-      --task=PickCube-v1 --eval_episodes=50 --eval_seed=1000000 --progress=false --policy.absolute_xy=false \
-      '--policy.state_columns=[7,8]' --policy.yaw_augmentation=positions \
-      --policy.mirror_augmentation=$([ $m = n5_mirror ] && echo true || echo false) > outputs/logs/mirror_$1.log 2>&1 ;;
+    n5_positions_s*|n5_mirror_s*) train_mirror $m $s 1000000 $([ $m = n5_mirror ] && echo true || echo false) pickcube_10 5 ;;
     G5_A0_s0|G5_A1_s0) [ -f $G/n5_${m#G5_}_s0/summary.json ] || .venv/bin/magic-finetune \
       --policy.path=outputs/mirror/n5_mirror_s0/checkpoints/last/pretrained_model --dataset_root=$D/pickcube_10 \
       --dataset_repo_id=local/pickcube_10 --num_demos=5 --eval_episodes=30 --rerun=off --progress=false --env_steps=10000 \
