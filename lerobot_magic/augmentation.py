@@ -47,11 +47,18 @@ MIRROR = (1.0, -1.0, 1.0)  # diag of the reflection in the vertical x-z plane
 
 class SceneMap(NamedTuple):
     """One map per row: positions p -> pivot + points (p - pivot); orientations R -> left R diag(right), or kept when
-    `left` is None; `vector` entries -> points v when orientations move."""
+    `left` is None; `vector` entries -> points v when orientations move.
+
+    A mirror's map is diagonal, points = left = diag(d) = diag(right) with d = `signs` in {-1, 1}^3, and then every
+    part is a sign pattern, applied elementwise (`signs` set): D R D's quaternion is (w, det(D) d * xyz) (for
+    det D = -1, D R D = (-D) R (-D)^-1 conjugates by the rotation -D), and its XYZ Euler angles are (d1 d2 a, d0 d2 b,
+    d0 d1 c) (each factor conjugated alone, D D = I). Half of a game update's D_E preparation was the round trip
+    through matrices it replaces."""
 
     points: Tensor  # (B, 3, 3)
     left: Tensor | None = None  # (B, 3, 3)
     right: Tensor | None = None  # (B, 3) diagonal; None: the identity
+    signs: Tensor | None = None  # (B, 3): the map is the diagonal one above
 
 
 def yaw_rotation(angle: Tensor) -> Tensor:
@@ -69,11 +76,13 @@ def mirror_map(mirrored: Tensor, dtype=torch.float64) -> SceneMap:
     diag = torch.where(mirrored[:, None], torch.tensor(MIRROR, dtype=dtype, device=mirrored.device),
                        torch.ones(3, dtype=dtype, device=mirrored.device))
     M = torch.diag_embed(diag)
-    return SceneMap(M, M, diag)
+    return SceneMap(M, M, diag, diag)
 
 
 def _map_points(p: Tensor, m: SceneMap, pivot: Tensor) -> Tensor:
     """(B, T, 3) points mapped about pivot (B, 3)."""
+    if m.signs is not None:
+        return pivot[:, None] + m.signs[:, None] * (p - pivot[:, None])
     return pivot[:, None] + torch.einsum("bij,btj->bti", m.points, p - pivot[:, None])
 
 
@@ -84,8 +93,24 @@ def _map_matrices(R: Tensor, m: SceneMap) -> Tensor:
 
 
 def _map_quaternions(q: Tensor, m: SceneMap) -> Tensor:
-    """(B, T, 4) wxyz orientations mapped (kept when the map keeps orientations)."""
-    return q if m.left is None else se3.matrix_to_quaternion(_map_matrices(se3.quaternion_to_matrix(q), m))
+    """(B, T, 4) wxyz orientations mapped (kept when the map keeps orientations), w >= 0 as matrix_to_quaternion gives."""
+    if m.left is None:
+        return q
+    if m.signs is None:
+        return se3.matrix_to_quaternion(_map_matrices(se3.quaternion_to_matrix(q), m))
+    d = m.signs
+    q = q * torch.cat([torch.ones_like(d[:, :1]), d.prod(-1, keepdim=True) * d], -1)[:, None]
+    return torch.where(q[..., :1] < 0, -q, q)
+
+
+def _map_euler(euler: Tensor, m: SceneMap) -> Tensor:
+    """(B, T, 3) XYZ Euler angles mapped (kept when the map keeps orientations)."""
+    if m.left is None:
+        return euler
+    if m.signs is None:
+        return se3.matrix_to_euler_xyz(_map_matrices(se3.euler_xyz_to_matrix(euler), m))
+    d = m.signs
+    return euler * torch.stack([d[:, 1] * d[:, 2], d[:, 0] * d[:, 2], d[:, 0] * d[:, 1]], -1)[:, None]
 
 
 def map_observations(tcp: Tensor, env: Tensor | None, layout: list[tuple[str, str]], m: SceneMap, pivot: Tensor
@@ -104,7 +129,7 @@ def map_observations(tcp: Tensor, env: Tensor | None, layout: list[tuple[str, st
         elif kind == "position":
             parts.append(_map_points(raw, m, pivot))
         elif kind == "vector" and m.left is not None:
-            parts.append(torch.einsum("bij,btj->bti", m.points, raw))
+            parts.append(raw * m.signs[:, None] if m.signs is not None else torch.einsum("bij,btj->bti", m.points, raw))
         else:  # sizes and scalars are frame free; a vector keeps its direction with the orientations
             parts.append(raw)
     if col != env.shape[-1]:
@@ -119,6 +144,10 @@ def map_segments(tau: Tensor, m: SceneMap) -> Tensor:
     does); the gripper as is."""
     shape = tau.shape
     flat = tau.reshape(shape[0], -1, shape[-1])
+    if m.signs is not None:  # entry i of column j of D R D is d_i d_j R_ij
+        d = m.signs
+        signs = torch.cat([d, d * d[:, :1], d * d[:, 1:2], torch.ones_like(flat[:, 0, 9:])], -1)
+        return (flat * signs[:, None]).reshape(shape)
     parts = [torch.einsum("bij,btj->bti", m.points, flat[..., 0:3])]
     if m.left is not None:
         for j, cols in enumerate((slice(3, 6), slice(6, 9))):
@@ -136,10 +165,8 @@ def map_batch(batch: dict[str, Tensor], layout: list[tuple[str, str]], m: SceneM
     if env is not None:
         out[OBS_ENV_STATE] = env
     actions = batch[ACTION]
-    euler = actions[..., 3:6]
-    if m.left is not None:
-        euler = se3.matrix_to_euler_xyz(_map_matrices(se3.euler_xyz_to_matrix(euler), m))
-    out[ACTION] = canonical_euler(torch.cat([_map_points(actions[..., :3], m, pivot), euler, actions[..., 6:]], -1))
+    out[ACTION] = canonical_euler(torch.cat([_map_points(actions[..., :3], m, pivot), _map_euler(actions[..., 3:6], m),
+                                             actions[..., 6:]], -1))
     return out
 
 

@@ -8,7 +8,7 @@ import torch
 
 from conftest import TINY_POLICY
 from lerobot_magic import se3
-from lerobot_magic.augmentation import mirror_batch, mirror_rows, turn_batch, turn_rows
+from lerobot_magic.augmentation import SceneMap, map_batch, map_segments, mirror_batch, mirror_map, mirror_rows, turn_batch, turn_rows
 from lerobot_magic.envs.maniskill import ACTION, OBS_ENV_STATE, OBS_STATE, OBS_TCP_POSE
 from lerobot_magic.observation import observation_features
 from lerobot_magic.segments import actions_to_segment
@@ -126,6 +126,36 @@ def test_a_mirror_flips_the_hands_view_of_the_cube_and_keeps_every_rotation_prop
             else:  # a quaternion and its negative are one orientation
                 torch.testing.assert_close(se3.quaternion_to_matrix(R_other[..., -4:]), se3.quaternion_to_matrix(R[..., -4:]))
                 torch.testing.assert_close(R_other[..., :3], R[..., :3])
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_the_mirrors_sign_patterns_are_its_matrices(dtype):
+    """The mirror maps quaternions, XYZ Euler commands, segments and `vector` entries by sign patterns; the same
+    SceneMap without them takes the general route through rotation matrices. Both agree on random orientations
+    (either quaternion sign, every roll) and raw, un-orthonormalised segments, mirrored rows and kept ones."""
+    g = torch.Generator().manual_seed(0)
+    B, T = 64, 3
+    q = torch.randn(B, T, 4, generator=g, dtype=dtype)
+    q = q / q.norm(dim=-1, keepdim=True)
+    euler = se3.matrix_to_euler_xyz(se3.quaternion_to_matrix(torch.randn(B, 4, 4, generator=g, dtype=dtype)))
+    layout = [("obj_pose", "pose"), ("hand_to_obj", "vector"), ("goal_pos", "position")]
+    env = torch.cat([torch.randn(B, T, 3, generator=g, dtype=dtype), q.roll(1, 0), torch.randn(B, T, 6, generator=g, dtype=dtype)], -1)
+    batch = {OBS_TCP_POSE: torch.cat([torch.randn(B, T, 3, generator=g, dtype=dtype), q], -1), OBS_ENV_STATE: env,
+             ACTION: torch.cat([torch.randn(B, 4, 3, generator=g, dtype=dtype), euler, torch.randn(B, 4, 1, generator=g, dtype=dtype)], -1)}
+    coins = torch.arange(B) % 2 == 0
+    signs = mirror_map(coins, dtype)
+    general = SceneMap(*signs[:3])
+    assert signs.signs is not None and general.signs is None
+    fast, slow = map_batch(batch, layout, signs), map_batch(batch, layout, general)
+    tol = dict(atol=1e-5, rtol=1e-5) if dtype == torch.float32 else {}
+    for key in (OBS_TCP_POSE, OBS_ENV_STATE):
+        torch.testing.assert_close(fast[key], slow[key], **tol)  # quaternions both with w >= 0
+    assert (fast[OBS_TCP_POSE][..., 3] >= 0).all()
+    torch.testing.assert_close(fast[ACTION][..., [0, 1, 2, 6]], slow[ACTION][..., [0, 1, 2, 6]], **tol)
+    torch.testing.assert_close(se3.euler_xyz_to_matrix(fast[ACTION][..., 3:6]), se3.euler_xyz_to_matrix(slow[ACTION][..., 3:6]), **tol)
+    tau = torch.randn(B, 2, 16, 10, generator=g, dtype=dtype)
+    torch.testing.assert_close(map_segments(tau, signs), map_segments(tau, general), **tol)
+    torch.testing.assert_close(map_segments(tau, signs)[~coins], tau[~coins])  # a kept row is exactly as recorded
 
 
 def test_the_configuration_refuses_what_augmentation_cannot_turn():

@@ -27,6 +27,10 @@
 # alone and with the mirror, then the game from the mirror Learner (A0 and A1, 10 000 env steps, 30 tuning episodes every
 # 5000), where the offline policy may leave the game room to help:
 #   bash docs/results/pickcube_mirror_commands.sh few [& ... few &], then ... gather_few
+# The same on the report seeds, for H1 where the game has room: the 5-demo mirror Learners of training seeds 0-2 on the
+# report seeds (3 000 000..., 50 episodes), the game from each (A0 and A1, D_E those 5 demos, 20 000 env steps, 30
+# report episodes every 5000), then the 5-demo positions Learners beside them:
+#   bash docs/results/pickcube_mirror_commands.sh few_report [& ... few_report &], then ... gather_few_game
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue, OMP_NUM_THREADS=1, D
 C=outputs/mirror/claims G=outputs/mirror/games
 mkdir -p $C $G
@@ -40,14 +44,15 @@ train_mirror() {  # name seed eval_seed mirror(true|false) [dataset num_demos ta
     '--policy.state_columns=[7,8]' --policy.yaw_augmentation=positions --policy.mirror_augmentation=$4 \
     > outputs/logs/mirror_$1_s$2.log 2>&1
 }
-play() {  # preset seed: the game from the seed's report Learner into $G/<preset>_s<seed>
-  local out=$G/$1_s$2
+play() {  # preset seed [learner num_demos]: the game from the seed's Learner (default mirror, 10 demos) into
+  # $G/<preset>_s<seed>, or $G/<learner>_<preset>_s<seed> for another Learner
+  local from=${3:-mirror} out=$G/$([ -n "$3" ] && echo $3_)$1_s$2
   [ -f $out/summary.json ] && return
   rm -rf $out
-  .venv/bin/magic-finetune --policy.path=$(learner mirror $2)/checkpoints/last/pretrained_model --dataset_root=$D/pickcube_10 \
-    --dataset_repo_id=local/pickcube_10 --num_demos=10 --eval_episodes=30 --rerun=off --progress=false \
+  .venv/bin/magic-finetune --policy.path=$(learner $from $2)/checkpoints/last/pretrained_model --dataset_root=$D/pickcube_10 \
+    --dataset_repo_id=local/pickcube_10 --num_demos=${4:-10} --eval_episodes=30 --rerun=off --progress=false \
     --env_steps=${GAME_STEPS:-20000} --eval_freq=5000 --eval_seed=3000000 --preset=$1 --seed=$2 --output_dir=$out \
-    > outputs/logs/mirror_game_$1_s$2.log 2>&1
+    > outputs/logs/mirror_game_$([ -n "$3" ] && echo $3_)$1_s$2.log 2>&1
 }
 extend() {  # preset seed env_steps: the game resumed (its checkpoint holds buffers, players and RNG) to env_steps
   local out=$G/$1_s$2
@@ -79,11 +84,13 @@ job() {
       --eval_freq=5000 --eval_seed=1000000 --preset=${m#G5_} --seed=0 --output_dir=$G/n5_${m#G5_}_s0 \
       > outputs/logs/mirror_game_n5_${m#G5_}_s0.log 2>&1 ;;
     G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
+    n5r_mirror_s*|n5r_positions_s*) train_mirror $m $s 3000000 $([ $m = n5r_mirror ] && echo true || echo false) pickcube_10 5 ;;
+    G5r_A0_s*|G5r_A1_s*) play ${m#G5r_} $s n5r_mirror 5 ;;
     X*_A0_s*|X*_A1_s*) m=${m#X}; extend ${m#*_} $s ${m%%_*} ;;
     *) echo "no job named $1" >&2; return 2 ;;
   esac
 }
-deps() { case $1 in c10|c10x|stack10_*|n5_*) ;; G5_*) echo n5_mirror_s0 ;; fine_offline) echo mirror_s0 mirror_s1 mirror_s2 ;; fine_A*) echo G_${1#fine_}_s0 G_${1#fine_}_s1 G_${1#fine_}_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|c10x|stack10_*|n5_*) ;; G5_*) echo n5_mirror_s0 ;; G5r_*) echo n5r_mirror_s${1##*_s} ;; fine_offline) echo mirror_s0 mirror_s1 mirror_s2 ;; fine_A*) echo G_${1#fine_}_s0 G_${1#fine_}_s1 G_${1#fine_}_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
 case $1 in
   probe) run_queue c10 tune_mirror_s0 tune_mirror_s1 tune_positions_s1 ;;
   report) run_queue c10 mirror_s0 mirror_s1 mirror_s2 G_A0_s0 G_A1_s0 G_A0_s1 G_A1_s1 G_A0_s2 G_A1_s2 \
@@ -91,6 +98,11 @@ case $1 in
   external) run_queue c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0 ;;
   fine) run_queue fine_offline fine_A0 fine_A1 ;;
   few) run_queue n5_positions_s0 n5_mirror_s0 G5_A0_s0 G5_A1_s0 n5_positions_s1 n5_mirror_s1 ;;
+  few_report) run_queue n5r_mirror_s0 n5r_mirror_s1 n5r_mirror_s2 G5r_A0_s0 G5r_A1_s0 G5r_A0_s1 G5r_A1_s1 G5r_A0_s2 \
+    G5r_A1_s2 n5r_positions_s0 n5r_positions_s1 n5r_positions_s2 ;;
+  gather_few_game) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_n5_game \
+    --h1_against=A1 --note="PickCube-v1, the first 5 of the 10 clean demos, the positions recipe with mirror_augmentation=true (3000 offline steps, training seeds 0-2); the game's defaults with those 5 demos as D_E, mirrored and turned as offline; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_mirror_commands.sh (few_report)." \
+    --runs="{\"A0\": \"$G/n5r_mirror_A0_s{seed}\", \"A1\": \"$G/n5r_mirror_A1_s{seed}\"}" ;;
   gather_few) .venv/bin/python - <<'PY'
 import json, os
 offline = {m: {f"seed {s}": {k: json.load(open(f"outputs/mirror/n5_{m}_s{s}/summary.json"))[k] for k in ("success_once", "success_at_end")}
