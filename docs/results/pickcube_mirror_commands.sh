@@ -31,6 +31,8 @@
 # report seeds (3 000 000..., 50 episodes), the game from each (A0 and A1, D_E those 5 demos, 20 000 env steps, 30
 # report episodes every 5000), then the 5-demo positions Learners beside them:
 #   bash docs/results/pickcube_mirror_commands.sh few_report [& ... few_report &], then ... gather_few_game
+# and those on 100 fresh scenes as `fine` (evaluation seeds 7 000 000...):
+#   bash docs/results/pickcube_mirror_commands.sh few_fine [& ... few_fine &], then FINE=fine5 ... gather_fine
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue, OMP_NUM_THREADS=1, D
 C=outputs/mirror/claims G=outputs/mirror/games
 mkdir -p $C $G
@@ -62,6 +64,14 @@ extend() {  # preset seed env_steps: the game resumed (its checkpoint holds buff
     --progress=false --env_steps=$3 --eval_freq=5000 --eval_seed=3000000 --preset=$1 --seed=$2 --output_dir=$out \
     > outputs/logs/mirror_game_$1_s$2_$3.log 2>&1
 }
+fine() {  # name out_dir learner game_prefix: 100 fresh scenes (7e6) for the Learner's seeds 0-2 (name *_offline) or
+  # for their games at 20 000 env steps (name *_A0, *_A1: $G/<game_prefix><preset>_s<seed>)
+  [ -f $2/$1.json ] || .venv/bin/python benchmarks/failure_modes.py --episodes=100 --seed=7000000 --output_dir=$2 \
+    --name=$1 --checkpoints="[$(for s in 0 1 2; do
+      case $1 in *_offline) printf '%s,' $(learner $3 $s)/checkpoints/last/pretrained_model ;;
+                 *) printf '%s,' $G/$4${1##*_}_s$s/checkpoints/000020000/pretrained_model ;; esac; done | sed 's/,$//')]" \
+    > outputs/logs/mirror_$1.log 2>&1
+}
 job() {
   local s=${1##*_s} m=${1%_s*}
   case $1 in
@@ -72,11 +82,8 @@ job() {
     c10x) collect pickcube_10x 10 --seed=7000 ;;  # the lib's collect; the later --seed wins
     x_positions_s*|x_mirror_s*) train_mirror $m $s 5000000 $([ $m = x_mirror ] && echo true || echo false) pickcube_10x ;;
     stack10_mirror_s0) train_mirror $m $s 1000000 true stack_100 10 StackCube-v1 ;;
-    fine_offline|fine_A0|fine_A1) [ -f outputs/mirror/fine/$1.json ] || .venv/bin/python benchmarks/failure_modes.py \
-      --episodes=100 --seed=7000000 --output_dir=outputs/mirror/fine --name=$1 --checkpoints="[$(for s in 0 1 2; do
-        [ $1 = fine_offline ] && printf '%s,' $(learner mirror $s)/checkpoints/last/pretrained_model \
-                              || printf '%s,' $G/${1#fine_}_s$s/checkpoints/000020000/pretrained_model; done | sed 's/,$//')]" \
-      > outputs/logs/mirror_$1.log 2>&1 ;;
+    fine_offline|fine_A0|fine_A1) fine $1 outputs/mirror/fine mirror "" ;;
+    fine5_offline|fine5_A0|fine5_A1) fine $1 outputs/mirror/fine5 n5r_mirror n5r_mirror_ ;;
     n5_positions_s*|n5_mirror_s*) train_mirror $m $s 1000000 $([ $m = n5_mirror ] && echo true || echo false) pickcube_10 5 ;;
     G5_A0_s0|G5_A1_s0) [ -f $G/n5_${m#G5_}_s0/summary.json ] || .venv/bin/magic-finetune \
       --policy.path=outputs/mirror/n5_mirror_s0/checkpoints/last/pretrained_model --dataset_root=$D/pickcube_10 \
@@ -90,13 +97,14 @@ job() {
     *) echo "no job named $1" >&2; return 2 ;;
   esac
 }
-deps() { case $1 in c10|c10x|stack10_*|n5_*) ;; G5_*) echo n5_mirror_s0 ;; G5r_*) echo n5r_mirror_s${1##*_s} ;; fine_offline) echo mirror_s0 mirror_s1 mirror_s2 ;; fine_A*) echo G_${1#fine_}_s0 G_${1#fine_}_s1 G_${1#fine_}_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|c10x|stack10_*|n5_*) ;; G5_*) echo n5_mirror_s0 ;; G5r_*) echo n5r_mirror_s${1##*_s} ;; fine_offline) echo mirror_s0 mirror_s1 mirror_s2 ;; fine_A*) echo G_${1#fine_}_s0 G_${1#fine_}_s1 G_${1#fine_}_s2 ;; fine5_offline) echo n5r_mirror_s0 n5r_mirror_s1 n5r_mirror_s2 ;; fine5_A*) echo G5r_${1#fine5_}_s0 G5r_${1#fine5_}_s1 G5r_${1#fine5_}_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
 case $1 in
   probe) run_queue c10 tune_mirror_s0 tune_mirror_s1 tune_positions_s1 ;;
   report) run_queue c10 mirror_s0 mirror_s1 mirror_s2 G_A0_s0 G_A1_s0 G_A0_s1 G_A1_s1 G_A0_s2 G_A1_s2 \
     mirror_s3 mirror_s4 mirror_s5 ;;
   external) run_queue c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0 ;;
   fine) run_queue fine_offline fine_A0 fine_A1 ;;
+  few_fine) run_queue fine5_offline fine5_A0 fine5_A1 ;;
   few) run_queue n5_positions_s0 n5_mirror_s0 G5_A0_s0 G5_A1_s0 n5_positions_s1 n5_mirror_s1 ;;
   few_report) run_queue n5r_mirror_s0 n5r_mirror_s1 n5r_mirror_s2 G5r_A0_s0 G5r_A1_s0 G5r_A0_s1 G5r_A1_s1 G5r_A0_s2 \
     G5r_A1_s2 n5r_positions_s0 n5r_positions_s1 n5r_positions_s2 ;;
@@ -122,16 +130,20 @@ print(json.dumps(out)[:800])
 PY
   ;;
   gather_fine) .venv/bin/python - <<'PY'
-import json
+import json, os
 import matplotlib
 import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-groups = {"offline": "fine_offline", "A0 at 20k": "fine_A0", "A1 at 20k": "fine_A1"}
-out = {"task": "PickCube-v1", "episodes": 100, "eval_seed": 7000000, "seeds": [0, 1, 2],
-       "command": "bash docs/results/pickcube_mirror_commands.sh fine (two lanes), then ... gather_fine", "groups": {}}
+fine = os.environ.get("FINE", "fine")  # fine: the 10-demo Learners and games; fine5: the 5-demo ones (few_report)
+demos = 5 if fine == "fine5" else 10
+groups = {"offline": f"{fine}_offline", "A0 at 20k": f"{fine}_A0", "A1 at 20k": f"{fine}_A1"}
+step = "few_fine" if fine == "fine5" else "fine"
+out = {"task": "PickCube-v1", "demos": demos, "episodes": 100, "eval_seed": 7000000, "seeds": [0, 1, 2],
+       "command": f"bash docs/results/pickcube_mirror_commands.sh {step} (two lanes), then FINE={fine} ... gather_fine",
+       "groups": {}}
 for label, name in groups.items():
-    d = json.load(open(f"outputs/mirror/fine/{name}.json"))
+    d = json.load(open(f"outputs/mirror/{fine}/{name}.json"))
     per = []
     for ck, run in d["checkpoints"].items():
         eps = run["episodes"]
@@ -141,17 +153,17 @@ for label, name in groups.items():
                     "failed_seeds": [e["seed"] for e in fails]})
     sr = [p["success_once"] for p in per]
     out["groups"][label] = {"success_once_mean": float(np.mean(sr)), "success_once_std": float(np.std(sr)), "per_seed": per}
-json.dump(out, open("docs/results/pickcube_mirror_fine_eval.json", "w"), indent=2)
+json.dump(out, open(f"docs/results/pickcube_mirror_{fine}_eval.json", "w"), indent=2)
 fig, ax = plt.subplots(figsize=(4.5, 3.2))
 labels = list(out["groups"])
 ax.bar(range(3), [out["groups"][l]["success_once_mean"] * 100 for l in labels],
        yerr=[out["groups"][l]["success_once_std"] * 100 for l in labels], capsize=4, color=["grey", "C0", "C1"])
 for i, l in enumerate(labels):
     ax.scatter([i] * 3, [p["success_once"] * 100 for p in out["groups"][l]["per_seed"]], color="k", s=10, zorder=3)
-ax.axhline(95, color="r", lw=0.8, ls="--"); ax.set_xticks(range(3), labels); ax.set_ylim(80, 100.5)
+ax.axhline(95, color="r", lw=0.8, ls="--"); ax.set_xticks(range(3), labels); ax.set_ylim(60 if demos == 5 else 80, 100.5)
 ax.set_ylabel("success_once (%)"); ax.grid(alpha=0.3, axis="y")
-ax.set_title("PickCube-v1 from 10 demos (positions + mirror)\n3 seeds x 100 fresh scenes from 7e6", fontsize=8)
-fig.tight_layout(); fig.savefig("docs/results/pickcube_mirror_fine_eval.png", dpi=120)
+ax.set_title(f"PickCube-v1 from {demos} demos (positions + mirror)\n3 seeds x 100 fresh scenes from 7e6", fontsize=8)
+fig.tight_layout(); fig.savefig(f"docs/results/pickcube_mirror_{fine}_eval.png", dpi=120)
 for l in labels:
     g = out["groups"][l]
     print(l, round(g["success_once_mean"] * 100, 1), round(g["success_once_std"] * 100, 1), [p["success_once"] for p in g["per_seed"]],
