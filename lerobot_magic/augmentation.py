@@ -52,8 +52,8 @@ class SceneMap(NamedTuple):
     A mirror's map is diagonal, points = left = diag(d) = diag(right) with d = `signs` in {-1, 1}^3, and then every
     part is a sign pattern, applied elementwise (`signs` set): D R D's quaternion is (w, det(D) d * xyz) (for
     det D = -1, D R D = (-D) R (-D)^-1 conjugates by the rotation -D), and its XYZ Euler angles are (d1 d2 a, d0 d2 b,
-    d0 d1 c) (each factor conjugated alone, D D = I). Half of a game update's D_E preparation was the round trip
-    through matrices it replaces."""
+    d0 d1 c) (each factor conjugated alone, D D = I). The round trip through matrices this replaces was most of a
+    game update's D_E preparation (DESIGN.md "Mirrored demos")."""
 
     points: Tensor  # (B, 3, 3)
     left: Tensor | None = None  # (B, 3, 3)
