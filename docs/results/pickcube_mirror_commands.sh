@@ -33,6 +33,9 @@
 #   bash docs/results/pickcube_mirror_commands.sh few_report [& ... few_report &], then ... gather_few_game
 # and those on 100 fresh scenes as `fine` (evaluation seeds 7 000 000...):
 #   bash docs/results/pickcube_mirror_commands.sh few_fine [& ... few_fine &], then FINE=fine5 ... gather_fine
+# A0 lifts to 87 % at 5k on all three seeds and falls back as beta_t drops to 0.00-0.03 on two of them: the same games
+# with beta = 1 everywhere (A0_beta1, 10 000 env steps) ask whether the Teacher kept trusted keeps the lift:
+#   bash docs/results/pickcube_mirror_commands.sh few_beta1 [& ... few_beta1 &], then ... gather_few_game
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue, OMP_NUM_THREADS=1, D
 C=outputs/mirror/claims G=outputs/mirror/games
 mkdir -p $C $G
@@ -95,11 +98,12 @@ job() {
     G_A0_s*|G_A1_s*) play ${m#G_} $s ;;
     n5r_mirror_s*|n5r_positions_s*) train_mirror $m $s 3000000 $([ $m = n5r_mirror ] && echo true || echo false) pickcube_10 5 ;;
     G5r_A0_s*|G5r_A1_s*) play ${m#G5r_} $s n5r_mirror 5 ;;
+    G5b_s*) GAME_STEPS=10000 play A0_beta1 $s n5r_mirror 5 ;;
     X*_A0_s*|X*_A1_s*) m=${m#X}; extend ${m#*_} $s ${m%%_*} ;;
     *) echo "no job named $1" >&2; return 2 ;;
   esac
 }
-deps() { case $1 in c10|c10x|stack10_*|n5_*) ;; G5_*) echo n5_mirror_s0 ;; G5r_*) echo n5r_mirror_s${1##*_s} ;; fine_offline) echo mirror_s0 mirror_s1 mirror_s2 ;; fine_A*) echo G_${1#fine_}_s0 G_${1#fine_}_s1 G_${1#fine_}_s2 ;; fine5_offline) echo n5r_mirror_s0 n5r_mirror_s1 n5r_mirror_s2 ;; fine5_A*_5k) m=${1#fine5_}; m=${m%_5k}; echo G5r_${m}_s0 G5r_${m}_s1 G5r_${m}_s2 ;; fine5_A*) echo G5r_${1#fine5_}_s0 G5r_${1#fine5_}_s1 G5r_${1#fine5_}_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|c10x|stack10_*|n5_*) ;; G5_*) echo n5_mirror_s0 ;; G5r_*|G5b_*) echo n5r_mirror_s${1##*_s} ;; fine_offline) echo mirror_s0 mirror_s1 mirror_s2 ;; fine_A*) echo G_${1#fine_}_s0 G_${1#fine_}_s1 G_${1#fine_}_s2 ;; fine5_offline) echo n5r_mirror_s0 n5r_mirror_s1 n5r_mirror_s2 ;; fine5_A*_5k) m=${1#fine5_}; m=${m%_5k}; echo G5r_${m}_s0 G5r_${m}_s1 G5r_${m}_s2 ;; fine5_A*) echo G5r_${1#fine5_}_s0 G5r_${1#fine5_}_s1 G5r_${1#fine5_}_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
 case $1 in
   probe) run_queue c10 tune_mirror_s0 tune_mirror_s1 tune_positions_s1 ;;
   report) run_queue c10 mirror_s0 mirror_s1 mirror_s2 G_A0_s0 G_A1_s0 G_A0_s1 G_A1_s1 G_A0_s2 G_A1_s2 \
@@ -107,12 +111,13 @@ case $1 in
   external) run_queue c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0 ;;
   fine) run_queue fine_offline fine_A0 fine_A1 ;;
   few_fine) run_queue fine5_A0_5k fine5_A1_5k fine5_offline fine5_A0 fine5_A1 ;;
+  few_beta1) run_queue G5b_s0 G5b_s1 G5b_s2 ;;
   few) run_queue n5_positions_s0 n5_mirror_s0 G5_A0_s0 G5_A1_s0 n5_positions_s1 n5_mirror_s1 ;;
   few_report) run_queue n5r_mirror_s0 n5r_mirror_s1 n5r_mirror_s2 G5r_A0_s0 G5r_A1_s0 G5r_A0_s1 G5r_A1_s1 G5r_A0_s2 \
     G5r_A1_s2 n5r_positions_s0 n5r_positions_s1 n5r_positions_s2 ;;
   gather_few_game) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_n5_game \
     --h1_against=A1 --note="PickCube-v1, the first 5 of the 10 clean demos, the positions recipe with mirror_augmentation=true (3000 offline steps, training seeds 0-2); the game's defaults with those 5 demos as D_E, mirrored and turned as offline; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_mirror_commands.sh (few_report)." \
-    --runs="{\"A0\": \"$G/n5r_mirror_A0_s{seed}\", \"A1\": \"$G/n5r_mirror_A1_s{seed}\"}" ;;
+    --runs="{\"A0\": \"$G/n5r_mirror_A0_s{seed}\", \"A1\": \"$G/n5r_mirror_A1_s{seed}\", \"A0_beta1\": \"$G/n5r_mirror_A0_beta1_s{seed}\"}" ;;
   gather_few) .venv/bin/python - <<'PY'
 import json, os
 offline = {m: {f"seed {s}": {k: json.load(open(f"outputs/mirror/n5_{m}_s{s}/summary.json"))[k] for k in ("success_once", "success_at_end")}
