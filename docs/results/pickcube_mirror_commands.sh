@@ -127,11 +127,19 @@ for p in ("A0", "A1"):
     d = json.load(open(f"outputs/mirror/games/n5_{p}_s0/summary.json"))
     games[p] = {"curve": [[e["env_step"], e["success_once"], e["success_at_end"]] for e in d["evals"]],
                 "env_steps_per_s": d["env_steps_per_s"], "learner_updates": d["learner_updates"], "beta": d.get("beta")}
+report = {m: {f"seed {s}": {k: json.load(open(f"outputs/mirror/n5r_{m}_s{s}/summary.json"))[k] for k in ("success_once", "success_at_end")}
+              for s in (0, 1, 2) if os.path.exists(f"outputs/mirror/n5r_{m}_s{s}/summary.json")} for m in ("positions", "mirror")}
+for m, runs in report.items():
+    seeds = list(runs.values())
+    for k in ("success_once", "success_at_end"):
+        v = [r[k] for r in seeds]
+        runs[f"{k} mean +- std"] = [round(sum(v) / len(v), 4), round((sum((x - sum(v) / len(v)) ** 2 for x in v) / len(v)) ** 0.5, 4)] if v else None
 out = {"task": "PickCube-v1", "dataset": "the first 5 demos of outputs/datasets/pickcube_10", "game_training_seed": 0,
        "offline": {"eval_seed": 1000000, "eval_episodes": 50, "steps": 3000, "recipes": offline},
+       "offline report (few_report: training seeds 0-2, report seeds 3e6, 50 episodes)": report,
        "game": {"from": "the n5 mirror Learner", "env_steps": 10000, "eval_seed": 1000000, "eval_episodes": 30,
                 "curve_columns": ["env_step", "success_once", "success_at_end"], "presets": games},
-       "command": "bash docs/results/pickcube_mirror_commands.sh few (two lanes), then ... gather_few"}
+       "command": "bash docs/results/pickcube_mirror_commands.sh few (two lanes), ... few_report, then ... gather_few"}
 json.dump(out, open("docs/results/pickcube_mirror_few.json", "w"), indent=2)
 print(json.dumps(out)[:800])
 PY
