@@ -69,10 +69,11 @@ extend() {  # preset seed env_steps: the game resumed (its checkpoint holds buff
 }
 fine() {  # name out_dir learner game_prefix: 100 fresh scenes (7e6) for the Learner's seeds 0-2 (name *_offline) or
   # for their games ($G/<game_prefix><preset>_s<seed>) at 20 000 env steps (name *_A0, *_A1) or at their first
-  # checkpoint after 5000 (name *_A0_5k, *_A1_5k)
+  # checkpoint after 5000 (name *_A0_5k, *_A1_5k); A0_beta1's at 10 000 (name *_beta1)
   [ -f $2/$1.json ] || .venv/bin/python benchmarks/failure_modes.py --episodes=100 --seed=7000000 --output_dir=$2 \
     --name=$1 --checkpoints="[$(for s in 0 1 2; do
       case $1 in *_offline) printf '%s,' $(learner $3 $s)/checkpoints/last/pretrained_model ;;
+                 *_beta1) printf '%s,' $G/$4A0_beta1_s$s/checkpoints/000010000/pretrained_model ;;
                  *_5k) p=${1%_5k}; printf '%s,' $(ls -d $G/$4${p##*_}_s$s/checkpoints/0000050* | head -1)/pretrained_model ;;
                  *) printf '%s,' $G/$4${1##*_}_s$s/checkpoints/000020000/pretrained_model ;; esac; done | sed 's/,$//')]" \
     > outputs/logs/mirror_$1.log 2>&1
@@ -88,7 +89,7 @@ job() {
     x_positions_s*|x_mirror_s*) train_mirror $m $s 5000000 $([ $m = x_mirror ] && echo true || echo false) pickcube_10x ;;
     stack10_mirror_s0) train_mirror $m $s 1000000 true stack_100 10 StackCube-v1 ;;
     fine_offline|fine_A0|fine_A1) fine $1 outputs/mirror/fine mirror "" ;;
-    fine5_offline|fine5_A0|fine5_A1|fine5_A0_5k|fine5_A1_5k) fine $1 outputs/mirror/fine5 n5r_mirror n5r_mirror_ ;;
+    fine5_offline|fine5_A0|fine5_A1|fine5_A0_5k|fine5_A1_5k|fine5_beta1) fine $1 outputs/mirror/fine5 n5r_mirror n5r_mirror_ ;;
     n5_positions_s*|n5_mirror_s*) train_mirror $m $s 1000000 $([ $m = n5_mirror ] && echo true || echo false) pickcube_10 5 ;;
     G5_A0_s0|G5_A1_s0) [ -f $G/n5_${m#G5_}_s0/summary.json ] || .venv/bin/magic-finetune \
       --policy.path=outputs/mirror/n5_mirror_s0/checkpoints/last/pretrained_model --dataset_root=$D/pickcube_10 \
@@ -103,7 +104,7 @@ job() {
     *) echo "no job named $1" >&2; return 2 ;;
   esac
 }
-deps() { case $1 in c10|c10x|stack10_*|n5_*) ;; G5_*) echo n5_mirror_s0 ;; G5r_*|G5b_*) echo n5r_mirror_s${1##*_s} ;; fine_offline) echo mirror_s0 mirror_s1 mirror_s2 ;; fine_A*) echo G_${1#fine_}_s0 G_${1#fine_}_s1 G_${1#fine_}_s2 ;; fine5_offline) echo n5r_mirror_s0 n5r_mirror_s1 n5r_mirror_s2 ;; fine5_A*_5k) m=${1#fine5_}; m=${m%_5k}; echo G5r_${m}_s0 G5r_${m}_s1 G5r_${m}_s2 ;; fine5_A*) echo G5r_${1#fine5_}_s0 G5r_${1#fine5_}_s1 G5r_${1#fine5_}_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
+deps() { case $1 in c10|c10x|stack10_*|n5_*) ;; G5_*) echo n5_mirror_s0 ;; G5r_*|G5b_*) echo n5r_mirror_s${1##*_s} ;; fine_offline) echo mirror_s0 mirror_s1 mirror_s2 ;; fine_A*) echo G_${1#fine_}_s0 G_${1#fine_}_s1 G_${1#fine_}_s2 ;; fine5_offline) echo n5r_mirror_s0 n5r_mirror_s1 n5r_mirror_s2 ;; fine5_beta1) echo G5b_s0 G5b_s1 G5b_s2 ;; fine5_A*_5k) m=${1#fine5_}; m=${m%_5k}; echo G5r_${m}_s0 G5r_${m}_s1 G5r_${m}_s2 ;; fine5_A*) echo G5r_${1#fine5_}_s0 G5r_${1#fine5_}_s1 G5r_${1#fine5_}_s2 ;; x_*) echo c10x ;; G_*) echo mirror_s${1##*_s} ;; X*) m=${1#X}; echo G_${m#*_} ;; *) echo c10 ;; esac; }
 case $1 in
   probe) run_queue c10 tune_mirror_s0 tune_mirror_s1 tune_positions_s1 ;;
   report) run_queue c10 mirror_s0 mirror_s1 mirror_s2 G_A0_s0 G_A1_s0 G_A0_s1 G_A1_s1 G_A0_s2 G_A1_s2 \
@@ -111,7 +112,7 @@ case $1 in
   external) run_queue c10x x_positions_s0 x_mirror_s0 stack10_mirror_s0 ;;
   fine) run_queue fine_offline fine_A0 fine_A1 ;;
   few_fine) run_queue fine5_A0_5k fine5_A1_5k fine5_offline fine5_A0 fine5_A1 ;;
-  few_beta1) run_queue G5b_s0 G5b_s1 G5b_s2 ;;
+  few_beta1) run_queue G5b_s0 G5b_s1 G5b_s2 fine5_beta1 ;;
   few) run_queue n5_positions_s0 n5_mirror_s0 G5_A0_s0 G5_A1_s0 n5_positions_s1 n5_mirror_s1 ;;
   few_report) run_queue n5r_mirror_s0 n5r_mirror_s1 n5r_mirror_s2 G5r_A0_s0 G5r_A1_s0 G5r_A0_s1 G5r_A1_s1 G5r_A0_s2 \
     G5r_A1_s2 n5r_positions_s0 n5r_positions_s1 n5r_positions_s2 ;;
@@ -153,7 +154,7 @@ import matplotlib.pyplot as plt
 fine = os.environ.get("FINE", "fine")  # fine: the 10-demo Learners and games; fine5: the 5-demo ones (few_report)
 demos = 5 if fine == "fine5" else 10
 groups = {"offline": f"{fine}_offline", "A0 at 5k": f"{fine}_A0_5k", "A1 at 5k": f"{fine}_A1_5k",
-          "A0 at 20k": f"{fine}_A0", "A1 at 20k": f"{fine}_A1"}
+          "A0 at 20k": f"{fine}_A0", "A1 at 20k": f"{fine}_A1", "A0_beta1 at 10k": f"{fine}_beta1"}
 groups = {label: name for label, name in groups.items() if os.path.exists(f"outputs/mirror/{fine}/{name}.json")}
 step = "few_fine" if fine == "fine5" else "fine"
 out = {"task": "PickCube-v1", "demos": demos, "episodes": 100, "eval_seed": 7000000, "seeds": [0, 1, 2],
@@ -175,7 +176,7 @@ labels = list(out["groups"])
 fig, ax = plt.subplots(figsize=(1.5 * len(labels) + 0.5, 3.2))
 ax.bar(range(len(labels)), [out["groups"][l]["success_once_mean"] * 100 for l in labels],
        yerr=[out["groups"][l]["success_once_std"] * 100 for l in labels], capsize=4,
-       color=["grey" if l == "offline" else "C0" if l.startswith("A0") else "C1" for l in labels])
+       color=["grey" if l == "offline" else "C2" if "beta1" in l else "C0" if l.startswith("A0") else "C1" for l in labels])
 for i, l in enumerate(labels):
     ax.scatter([i] * 3, [p["success_once"] * 100 for p in out["groups"][l]["per_seed"]], color="k", s=10, zorder=3)
 ax.axhline(95, color="r", lw=0.8, ls="--"); ax.set_xticks(range(len(labels)), labels, fontsize=8); ax.set_ylim(60 if demos == 5 else 80, 100.5)
