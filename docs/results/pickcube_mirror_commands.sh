@@ -117,7 +117,7 @@ case $1 in
   few_report) run_queue n5r_mirror_s0 n5r_mirror_s1 n5r_mirror_s2 G5r_A0_s0 G5r_A1_s0 G5r_A0_s1 G5r_A1_s1 G5r_A0_s2 \
     G5r_A1_s2 n5r_positions_s0 n5r_positions_s1 n5r_positions_s2 ;;
   gather_few_game) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_n5_game \
-    --h1_against=A1 --note="PickCube-v1, the first 5 of the 10 clean demos, the positions recipe with mirror_augmentation=true (3000 offline steps, training seeds 0-2); the game's defaults with those 5 demos as D_E, mirrored and turned as offline; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_mirror_commands.sh (few_report)." \
+    --h1_against=A1 --note="PickCube-v1, the first 5 of the 10 clean demos, the positions recipe with mirror_augmentation=true (3000 offline steps, training seeds 0-2); the game's defaults with those 5 demos as D_E, mirrored and turned as offline; report seeds 3 000 000..., 30 episodes every 5000 env steps; A0_beta1 (few_beta1) ran 10 000 env steps, so its bar in the plot is at 10k, not 20k; commands in docs/results/pickcube_mirror_commands.sh (few_report, few_beta1)." \
     --runs="{\"A0\": \"$G/n5r_mirror_A0_s{seed}\", \"A1\": \"$G/n5r_mirror_A1_s{seed}\", \"A0_beta1\": \"$G/n5r_mirror_A0_beta1_s{seed}\"}" ;;
   gather_few) .venv/bin/python - <<'PY'
 import json, os
