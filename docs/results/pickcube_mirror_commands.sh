@@ -33,8 +33,9 @@
 #   bash docs/results/pickcube_mirror_commands.sh few_report [& ... few_report &], then ... gather_few_game
 # and those on 100 fresh scenes as `fine` (evaluation seeds 7 000 000...):
 #   bash docs/results/pickcube_mirror_commands.sh few_fine [& ... few_fine &], then FINE=fine5 ... gather_fine
-# A0 lifts to 87 % at 5k on all three seeds and falls back as beta_t drops to 0.00-0.03 on two of them: the same games
-# with beta = 1 everywhere (A0_beta1, 10 000 env steps) ask whether the Teacher kept trusted keeps the lift:
+# On the 30 report scenes A0 lifts to 87 % at 5k on all three seeds and falls back as beta_t drops to 0.00-0.03 on two
+# of them (on the 100 fresh scenes it is level with A1 at 5k): the same games with beta = 1 everywhere (A0_beta1,
+# 10 000 env steps, then its 10k checkpoints on the fresh scenes) ask whether the Teacher kept trusted lifts:
 #   bash docs/results/pickcube_mirror_commands.sh few_beta1 [& ... few_beta1 &], then ... gather_few_game
 source docs/results/pickcube_n10_lib.sh  # waitfor, run_queue, OMP_NUM_THREADS=1, D
 C=outputs/mirror/claims G=outputs/mirror/games
@@ -156,7 +157,7 @@ demos = 5 if fine == "fine5" else 10
 groups = {"offline": f"{fine}_offline", "A0 at 5k": f"{fine}_A0_5k", "A1 at 5k": f"{fine}_A1_5k",
           "A0 at 20k": f"{fine}_A0", "A1 at 20k": f"{fine}_A1", "A0_beta1 at 10k": f"{fine}_beta1"}
 groups = {label: name for label, name in groups.items() if os.path.exists(f"outputs/mirror/{fine}/{name}.json")}
-step = "few_fine" if fine == "fine5" else "fine"
+step = "few_fine and few_beta1" if fine == "fine5" else "fine"
 out = {"task": "PickCube-v1", "demos": demos, "episodes": 100, "eval_seed": 7000000, "seeds": [0, 1, 2],
        "command": f"bash docs/results/pickcube_mirror_commands.sh {step} (two lanes), then FINE={fine} ... gather_fine",
        "groups": {}}
@@ -240,5 +241,5 @@ for g, rows in out["groups"].items():
     print(g, {n: {k: (round(v["mean"] * 100, 1), round(v["std"] * 100, 1), v["per_seed"]) for k, v in r.items() if k.startswith("success")} for n, r in rows.items()})
 PY
   ;;
-  *) echo "usage: $0 probe|report|extend|gather_offline|gather_game" >&2; exit 2 ;;
+  *) echo "usage: $0 probe|report|external|fine|few|few_report|few_fine|few_beta1|extend|gather_offline|gather_game|gather_fine|gather_few|gather_few_game" >&2; exit 2 ;;
 esac
