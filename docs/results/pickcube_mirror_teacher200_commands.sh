@@ -1,0 +1,101 @@
+#!/bin/bash
+# issue 10, 2026-12-24 (fifth session): H1 where the Teacher knows more than the Learner. From 5 demos the mirror
+# Learners reach 82 % and the game has room (pickcube_mirror_commands.sh few_report / few_fine), but A0's Teacher,
+# fitted on the same 5 demos, adds nothing (100 fresh scenes at 20k: A0 83.7 +- 2.6 against A1 85.7 +- 2.9). Here the
+# same Learners (rebuilt: the first 5 of the clean 10 demos, positions + mirror, 3000 offline steps, training seeds
+# 0-2) get a frozen Teacher trained with the same flags on 200 clean demos (benchmarks/transplant_teacher.py;
+# --teacher_lr=0, so the game's Teacher updates on D_E cannot pull it back to the 5), and play
+#   A0_t200:    A0 at the game's defaults (the agreement coupling) with that Teacher,
+#   A0dir_t200: A0_dir_outcome_sceptical (the Teacher's direction in the actor, the outcome coupling) with it,
+#   A1:         no Teacher, on the same Learners,
+# D_E the same 5 demos mirrored and turned as offline, ${GAME_STEPS:-10000} env steps, 30 report episodes (3 000 000...)
+# every 5000; then the Learners and the games' last checkpoints on 100 fresh scenes (7 000 000...,
+# benchmarks/failure_modes.py). From the repository root, two lanes (copy this file and the lib first if you will
+# edit the tree while it runs):
+#   bash docs/results/pickcube_mirror_teacher200_commands.sh run & bash docs/results/pickcube_mirror_teacher200_commands.sh run &
+#   bash docs/results/pickcube_mirror_teacher200_commands.sh gather
+source docs/results/pickcube_n10_lib.sh  # collect, waitfor, run_queue, OMP_NUM_THREADS=1, D
+C=outputs/mirror_t200/claims G=outputs/mirror_t200/games M=outputs/mirror_t200
+mkdir -p $C $G
+STEPS=${GAME_STEPS:-10000}
+train_mirror() {  # out dataset num_demos seed eval_episodes: the mirror recipe of pickcube_mirror_commands.sh
+  [ -f $1/summary.json ] && return
+  rm -rf $1
+  .venv/bin/magic-train --dataset_root=$D/$2 --num_demos=$3 --output_dir=$1 --steps=3000 --num_threads=1 --seed=$4 \
+    --task=PickCube-v1 --eval_episodes=$5 --eval_seed=3000000 --progress=false --policy.absolute_xy=false \
+    '--policy.state_columns=[7,8]' --policy.yaw_augmentation=positions --policy.mirror_augmentation=true \
+    > outputs/logs/mirror_t200_$(basename $1).log 2>&1
+}
+ckpt() { case $1 in A1) echo $M/learner_s$2/checkpoints/last/pretrained_model ;; *) echo $M/ckpt_t200_s$2 ;; esac; }
+play() {  # name seed: the game into $G/<name>_s<seed>
+  local out=$G/$1_s$2 extra=()
+  [ -f $out/summary.json ] && return
+  rm -rf $out
+  case $1 in A0_t200) extra=(--preset=A0 --teacher_lr=0) ;; A0dir_t200) extra=(--preset=A0_dir_outcome_sceptical --teacher_lr=0) ;;
+             A1) extra=(--preset=A1) ;; esac
+  .venv/bin/magic-finetune --policy.path=$(ckpt $1 $2) --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
+    --num_demos=5 --eval_episodes=30 --rerun=off --progress=false --env_steps=$STEPS --eval_freq=5000 \
+    --eval_seed=3000000 --seed=$2 "${extra[@]}" --output_dir=$out > outputs/logs/mirror_t200_game_$1_s$2.log 2>&1
+}
+fresh() {  # name: 100 fresh scenes (7e6) for seeds 0-2 of the Learners (offline) or of a game's last checkpoint
+  [ -f $M/fresh/$1.json ] || .venv/bin/python benchmarks/failure_modes.py --episodes=100 --seed=7000000 \
+    --output_dir=$M/fresh --name=$1 --checkpoints="[$(for s in 0 1 2; do
+      case $1 in offline) printf '%s,' $M/learner_s$s/checkpoints/last/pretrained_model ;;
+                 *) printf '%s,' $G/$1_s$s/checkpoints/$(printf %09d $STEPS)/pretrained_model ;; esac; done | sed 's/,$//')]" \
+    > outputs/logs/mirror_t200_fresh_$1.log 2>&1
+}
+job() {
+  local s=${1##*_s}
+  case $1 in
+    c10) collect pickcube_10 10 ;;
+    c200) collect pickcube_200 200 ;;
+    learner_s*) train_mirror $M/$1 pickcube_10 5 $s 50 ;;
+    teacher200_s*) train_mirror $M/$1 pickcube_200 200 $s 0 ;;
+    ckpt_t200_s*) [ -d $M/ckpt_t200_s$s ] || .venv/bin/python benchmarks/transplant_teacher.py \
+      --learner=$M/learner_s$s/checkpoints/last/pretrained_model \
+      --teacher=$M/teacher200_s$s/checkpoints/last/pretrained_model --output=$M/ckpt_t200_s$s \
+      > outputs/logs/mirror_t200_transplant_s$s.log 2>&1 ;;
+    A0_t200_s*|A0dir_t200_s*|A1_s*) play ${1%_s*} $s ;;
+    fresh_*) fresh ${1#fresh_} ;;
+    *) echo "no job named $1" >&2; return 2 ;;
+  esac
+}
+deps() {
+  local s=${1##*_s}
+  case $1 in
+    learner_s*) echo c10 ;;
+    teacher200_s*) echo c200 ;;
+    ckpt_t200_s*) echo learner_s$s teacher200_s$s ;;
+    A1_s*) echo learner_s$s ;;
+    A0_t200_s*|A0dir_t200_s*) echo ckpt_t200_s$s ;;
+    fresh_offline) echo learner_s0 learner_s1 learner_s2 ;;
+    fresh_*) m=${1#fresh_}; echo ${m}_s0 ${m}_s1 ${m}_s2 ;;
+  esac
+}
+case $1 in
+  run) run_queue c10 c200 learner_s0 teacher200_s0 learner_s1 teacher200_s1 learner_s2 teacher200_s2 \
+    ckpt_t200_s0 ckpt_t200_s1 ckpt_t200_s2 A0dir_t200_s0 A1_s0 A0dir_t200_s1 A1_s1 A0dir_t200_s2 A1_s2 \
+    fresh_offline A0_t200_s0 A0_t200_s1 A0_t200_s2 fresh_A0dir_t200 fresh_A1 fresh_A0_t200 ;;
+  gather) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_t200_game \
+    --h1_against=A1 --note="PickCube-v1, the first 5 of the 10 clean demos, the mirror recipe (3000 offline steps, training seeds 0-2); A0 and A0_dir_outcome_sceptical with a frozen Teacher trained with the same flags on 200 clean demos (--teacher_lr=0), A1 on the same Learners; D_E the 5 demos; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_mirror_teacher200_commands.sh (run)." \
+    --runs="{\"A0 (200-demo Teacher)\": \"$G/A0_t200_s{seed}\", \"A0_dir_outcome_sceptical (200-demo Teacher)\": \"$G/A0dir_t200_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}"
+    .venv/bin/python - <<'PY'
+import json, os
+import numpy as np
+M = "outputs/mirror_t200/fresh"
+out = {"task": "PickCube-v1", "demos": 5, "episodes": 100, "eval_seed": 7000000, "seeds": [0, 1, 2],
+       "command": "bash docs/results/pickcube_mirror_teacher200_commands.sh run (two lanes), then ... gather", "groups": {}}
+for name in ("offline", "A1", "A0_t200", "A0dir_t200"):
+    if not os.path.exists(f"{M}/{name}.json"):
+        continue
+    d = json.load(open(f"{M}/{name}.json"))
+    per = [{"checkpoint": ck, "success_once": float(np.mean([e["success"] for e in run["episodes"]]))}
+           for ck, run in d["checkpoints"].items()]
+    sr = [p["success_once"] for p in per]
+    out["groups"][name] = {"success_once_mean": float(np.mean(sr)), "success_once_std": float(np.std(sr)), "per_seed": per}
+    print(name, round(100 * np.mean(sr), 1), "+-", round(100 * np.std(sr), 1), [p["success_once"] for p in per])
+json.dump(out, open("docs/results/pickcube_mirror_t200_fresh.json", "w"), indent=2)
+PY
+  ;;
+  *) echo "usage: $0 run|gather" >&2; exit 2 ;;
+esac
