@@ -8,7 +8,8 @@
 For runs started by hand (or in several processes) rather than by `benchmarks/game_presets.py`: each label's
 folder pattern (`{seed}` replaced) must hold the run's summary.json; `--earlier='{<results json>: [<label>, ...]}'`
 adds rows of an earlier results file beside them, marked with its name. The table rows, curves and plot are
-game_presets.py's (`runs_row`, `plot`), with H1's figures for the first label against `--h1_against` when given.
+game_presets.py's (`runs_row`, `plot`), with H1's figures against `--h1_against` when given: for the first label
+(`h1`) and for each label run here (`h1_each`).
 A label whose runs are not all finished is left out and named. Writes docs/results/<name>.json and .png.
 """
 
@@ -30,7 +31,7 @@ class GatherConfig:
     runs: dict[str, str] = field(default_factory=dict)  # label -> run folder pattern with {seed}
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
     name: str = "games"
-    h1_against: str | None = None  # a label: H1's figures for the first label against this one
+    h1_against: str | None = None  # a label: H1's figures for the other labels against this one
     # Rows of earlier results files to show beside these runs: results file -> its labels (the same checkpoints and
     # evaluation seeds, run in an earlier session). They are copied as they are, marked with the file they came from.
     earlier: dict[str, list[str]] = field(default_factory=dict)
@@ -68,6 +69,9 @@ def main() -> None:
     if args.h1_against in table and labels[0] != args.h1_against:
         result["h1"] = {"a0": labels[0], "a1": args.h1_against,
                         **h1(table[labels[0]]["curve"], table[args.h1_against]["curve"])}
+        # several Teacher variants beside one A1: each one's H1 figures, not only the first's
+        result["h1_each"] = {label: h1(table[label]["curve"], table[args.h1_against]["curve"])
+                             for label in labels if label != args.h1_against and "from" not in table[label]}
     args.output_dir.mkdir(parents=True, exist_ok=True)
     out = args.output_dir / f"{args.name}.json"
     out.write_text(json.dumps(result, indent=2))

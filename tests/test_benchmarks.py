@@ -168,13 +168,13 @@ def test_gather_games_reports_mean_and_std_over_seeds_and_names_unfinished_runs(
                 "success_before": evals[0], "success_after": evals[-1], "beta": {"mean": 0.5 if gain else None},
                 "queries": {"used": 0}, "wall_s": 1.0}
 
-    for label, gain in (("a0", 0.1), ("a1", 0.0)):
+    for label, gain in (("a0", 0.1), ("a1", 0.0), ("a2", -0.1)):
         for seed in (0, 1):
             (tmp_path / f"{label}_s{seed}").mkdir()
             (tmp_path / f"{label}_s{seed}" / "summary.json").write_text(json.dumps(summary(seed, gain)))
     (tmp_path / "half_s0").mkdir()
     (tmp_path / "half_s0" / "summary.json").write_text(json.dumps(summary(0, 0.2)))
-    runs = json.dumps({k: str(tmp_path / f"{k}_s{{seed}}") for k in ("a0", "a1", "half")})
+    runs = json.dumps({k: str(tmp_path / f"{k}_s{{seed}}") for k in ("a0", "a1", "a2", "half")})
     monkeypatch.setattr(sys, "argv", ["gather_games.py", f"--runs={runs}", "--seeds=[0,1]", "--name=games",
                                       "--h1_against=a1", f"--output_dir={tmp_path / 'out'}"])
     gather_games.main()
@@ -183,6 +183,9 @@ def test_gather_games_reports_mean_and_std_over_seeds_and_names_unfinished_runs(
     assert curve["env_step"] == [0, 5000] and curve["success_once_mean"] == pytest.approx([0.3, 0.45])
     assert curve["success_once_std"] == pytest.approx([0.0, 0.05])
     assert result["h1"]["a0_at_or_above_a1_everywhere"] and result["h1"]["a1_gain"] == pytest.approx(0.0)
+    each = result["h1_each"]  # every label run here against a1: a0 above it, a2 below
+    assert set(each) == {"a0", "a2"} and each["a0"]["a0_at_or_above_a1_everywhere"] and each["a0"]["a0_within_half"]
+    assert not each["a2"]["a0_at_or_above_a1_everywhere"] and each["a2"]["a0_gain"] == pytest.approx(-0.15)
     assert result["presets"]["a1"]["beta_mean"] is None and result["presets"]["a0"]["beta_mean"] == 0.5
     assert list(result["missing"]) == ["half"] and (tmp_path / "out" / "games.png").exists()
     # rows of an earlier results file beside new runs, marked with the file; a label it lacks is named
