@@ -37,10 +37,12 @@ play() {  # name seed: the game into $G/<name>_s<seed>
     --num_demos=5 --eval_episodes=30 --rerun=off --progress=false --env_steps=$STEPS --eval_freq=5000 \
     --eval_seed=3000000 --seed=$2 "${extra[@]}" --output_dir=$out > outputs/logs/mirror_t200_game_$1_s$2.log 2>&1
 }
-fresh() {  # name: 100 fresh scenes (7e6) for seeds 0-2 of the Learners (offline) or of a game's last checkpoint
+fresh() {  # name: 100 fresh scenes (7e6) for seeds 0-2 of the Learners (offline), of a game's last checkpoint
+  # (<game>) or of its first checkpoint after 5000 env steps (<game>_5k)
   [ -f $M/fresh/$1.json ] || .venv/bin/python benchmarks/failure_modes.py --episodes=100 --seed=7000000 \
     --output_dir=$M/fresh --name=$1 --checkpoints="[$(for s in 0 1 2; do
       case $1 in offline) printf '%s,' $M/learner_s$s/checkpoints/last/pretrained_model ;;
+                 *_5k) printf '%s,' $(ls -d $G/${1%_5k}_s$s/checkpoints/0000050* | head -1)/pretrained_model ;;
                  *) printf '%s,' $G/$1_s$s/checkpoints/$(printf %09d $STEPS)/pretrained_model ;; esac; done | sed 's/,$//')]" \
     > outputs/logs/mirror_t200_fresh_$1.log 2>&1
 }
@@ -69,23 +71,24 @@ deps() {
     A1_s*) echo learner_s$s ;;
     A0_t200_s*|A0dir_t200_s*) echo ckpt_t200_s$s ;;
     fresh_offline) echo learner_s0 learner_s1 learner_s2 ;;
-    fresh_*) m=${1#fresh_}; echo ${m}_s0 ${m}_s1 ${m}_s2 ;;
+    fresh_*) m=${1#fresh_}; m=${m%_5k}; echo ${m}_s0 ${m}_s1 ${m}_s2 ;;
   esac
 }
 case $1 in
   run) run_queue c10 c200 learner_s0 teacher200_s0 learner_s1 teacher200_s1 learner_s2 teacher200_s2 \
     ckpt_t200_s0 ckpt_t200_s1 ckpt_t200_s2 A0dir_t200_s0 A1_s0 A0dir_t200_s1 A1_s1 A0dir_t200_s2 A1_s2 \
-    fresh_offline A0_t200_s0 A0_t200_s1 A0_t200_s2 fresh_A0dir_t200 fresh_A1 fresh_A0_t200 ;;
+    fresh_offline A0_t200_s0 A0_t200_s1 A0_t200_s2 fresh_A0dir_t200 fresh_A1 fresh_A0_t200 fresh_A0dir_t200_5k \
+    fresh_A1_5k ;;
   gather) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_t200_game \
     --h1_against=A1 --note="PickCube-v1, the first 5 of the 10 clean demos, the mirror recipe (3000 offline steps, training seeds 0-2); A0 and A0_dir_outcome_sceptical with a frozen Teacher trained with the same flags on 200 clean demos (--teacher_lr=0), A1 on the same Learners; D_E the 5 demos; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_mirror_teacher200_commands.sh (run)." \
-    --runs="{\"A0 (200-demo Teacher)\": \"$G/A0_t200_s{seed}\", \"A0_dir_outcome_sceptical (200-demo Teacher)\": \"$G/A0dir_t200_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}"
+    --runs="{\"A0_dir_outcome_sceptical (200-demo Teacher)\": \"$G/A0dir_t200_s{seed}\", \"A0 (200-demo Teacher)\": \"$G/A0_t200_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}"
     .venv/bin/python - <<'PY'
 import json, os
 import numpy as np
 M = "outputs/mirror_t200/fresh"
 out = {"task": "PickCube-v1", "demos": 5, "episodes": 100, "eval_seed": 7000000, "seeds": [0, 1, 2],
        "command": "bash docs/results/pickcube_mirror_teacher200_commands.sh run (two lanes), then ... gather", "groups": {}}
-for name in ("offline", "A1", "A0_t200", "A0dir_t200"):
+for name in ("offline", "A1_5k", "A0dir_t200_5k", "A1", "A0_t200", "A0dir_t200"):
     if not os.path.exists(f"{M}/{name}.json"):
         continue
     d = json.load(open(f"{M}/{name}.json"))
@@ -95,6 +98,22 @@ for name in ("offline", "A1", "A0_t200", "A0dir_t200"):
     out["groups"][name] = {"success_once_mean": float(np.mean(sr)), "success_once_std": float(np.std(sr)), "per_seed": per}
     print(name, round(100 * np.mean(sr), 1), "+-", round(100 * np.std(sr), 1), [p["success_once"] for p in per])
 json.dump(out, open("docs/results/pickcube_mirror_t200_fresh.json", "w"), indent=2)
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+names = list(out["groups"])
+labels = {"offline": "offline", "A1_5k": "A1 5k", "A0dir_t200_5k": "A0_dir_outcome\n_sceptical 5k", "A1": "A1 10k",
+          "A0_t200": "A0 10k", "A0dir_t200": "A0_dir_outcome\n_sceptical 10k"}
+fig, ax = plt.subplots(figsize=(1.4 * len(names) + 0.6, 3.4))
+g = [out["groups"][n] for n in names]
+ax.bar(range(len(names)), [x["success_once_mean"] * 100 for x in g], yerr=[x["success_once_std"] * 100 for x in g], capsize=4,
+       color=["grey" if n == "offline" else "C1" if n.startswith("A1") else "C0" if n.startswith("A0dir") else "C2" for n in names])
+for i, x in enumerate(g):
+    ax.scatter([i] * len(x["per_seed"]), [p["success_once"] * 100 for p in x["per_seed"]], color="k", s=10, zorder=3)
+ax.axhline(95, color="r", lw=0.8, ls="--"); ax.set_ylim(60, 100.5); ax.set_ylabel("success_once (%)"); ax.grid(alpha=0.3, axis="y")
+ax.set_xticks(range(len(names)), [labels[n] for n in names], fontsize=7)
+ax.set_title("PickCube-v1 from 5 demos (mirror Learners), A0 with a frozen 200-demo Teacher\n3 seeds x 100 fresh scenes from 7e6", fontsize=8)
+fig.tight_layout(); fig.savefig("docs/results/pickcube_mirror_t200_fresh.png", dpi=120)
 PY
   ;;
   *) echo "usage: $0 run|gather" >&2; exit 2 ;;
