@@ -14,6 +14,9 @@
 # edit the tree while it runs):
 #   bash docs/results/pickcube_mirror_teacher200_commands.sh run & bash docs/results/pickcube_mirror_teacher200_commands.sh run &
 #   bash docs/results/pickcube_mirror_teacher200_commands.sh gather
+# The direction preset and A1 resumed to 20 000 env steps (two lanes, then gather with GAME_STEPS=20000 for the fresh
+# scenes' folder names; the 10k figures stay in the games' evals):
+#   bash docs/results/pickcube_mirror_teacher200_commands.sh extend & bash docs/results/pickcube_mirror_teacher200_commands.sh extend &
 source docs/results/pickcube_n10_lib.sh  # collect, waitfor, run_queue, OMP_NUM_THREADS=1, D
 C=outputs/mirror_t200/claims G=outputs/mirror_t200/games M=outputs/mirror_t200
 mkdir -p $C $G
@@ -27,15 +30,21 @@ train_mirror() {  # out dataset num_demos seed eval_episodes: the mirror recipe 
     > outputs/logs/mirror_t200_$(basename $1).log 2>&1
 }
 ckpt() { case $1 in A1) echo $M/learner_s$2/checkpoints/last/pretrained_model ;; *) echo $M/ckpt_t200_s$2 ;; esac; }
-play() {  # name seed: the game into $G/<name>_s<seed>
-  local out=$G/$1_s$2 extra=()
-  [ -f $out/summary.json ] && return
-  rm -rf $out
+play() {  # name seed [env_steps]: the game into $G/<name>_s<seed>; with env_steps, that game resumed to them (its
+  # checkpoint holds the buffers, the players and the RNG)
+  local out=$G/$1_s$2 extra=() steps=${3:-$STEPS} resume=()
+  if [ -n "$3" ]; then
+    [ "$(.venv/bin/python -c "import json; print(json.load(open('$out/summary.json'))['env_steps'] >= $3)")" = True ] && return
+    resume=(--resume=true)
+  else
+    [ -f $out/summary.json ] && return
+    rm -rf $out
+  fi
   case $1 in A0_t200) extra=(--preset=A0 --teacher_lr=0) ;; A0dir_t200) extra=(--preset=A0_dir_outcome_sceptical --teacher_lr=0) ;;
              A1) extra=(--preset=A1) ;; esac
   .venv/bin/magic-finetune --policy.path=$(ckpt $1 $2) --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
-    --num_demos=5 --eval_episodes=30 --rerun=off --progress=false --env_steps=$STEPS --eval_freq=5000 \
-    --eval_seed=3000000 --seed=$2 "${extra[@]}" --output_dir=$out > outputs/logs/mirror_t200_game_$1_s$2.log 2>&1
+    --num_demos=5 --eval_episodes=30 --rerun=off --progress=false --env_steps=$steps --eval_freq=5000 \
+    --eval_seed=3000000 --seed=$2 "${extra[@]}" "${resume[@]}" --output_dir=$out > outputs/logs/mirror_t200_game_$1_s$2_$steps.log 2>&1
 }
 fresh() {  # name: 100 fresh scenes (7e6) for seeds 0-2 of the Learners (offline), of a game's last checkpoint
   # (<game>) or of its first checkpoint after 5000 env steps (<game>_5k)
@@ -58,6 +67,7 @@ job() {
       --teacher=$M/teacher200_s$s/checkpoints/last/pretrained_model --output=$M/ckpt_t200_s$s \
       > outputs/logs/mirror_t200_transplant_s$s.log 2>&1 ;;
     A0_t200_s*|A0dir_t200_s*|A1_s*) play ${1%_s*} $s ;;
+    X20000_*) m=${1#X20000_}; play ${m%_s*} $s 20000 ;;
     fresh_*) fresh ${1#fresh_} ;;
     *) echo "no job named $1" >&2; return 2 ;;
   esac
@@ -72,6 +82,7 @@ deps() {
     A0_t200_s*|A0dir_t200_s*) echo ckpt_t200_s$s ;;
     fresh_offline) echo learner_s0 learner_s1 learner_s2 ;;
     fresh_*) m=${1#fresh_}; m=${m%_5k}; echo ${m}_s0 ${m}_s1 ${m}_s2 ;;
+    X20000_*) echo ${1#X20000_} ;;
   esac
 }
 case $1 in
@@ -79,6 +90,7 @@ case $1 in
     ckpt_t200_s0 ckpt_t200_s1 ckpt_t200_s2 A0dir_t200_s0 A1_s0 A0dir_t200_s1 A1_s1 A0dir_t200_s2 A1_s2 \
     fresh_offline A0_t200_s0 A0_t200_s1 A0_t200_s2 fresh_A0dir_t200 fresh_A1 fresh_A0_t200 fresh_A0dir_t200_5k \
     fresh_A1_5k ;;
+  extend) run_queue X20000_A0dir_t200_s0 X20000_A0dir_t200_s1 X20000_A0dir_t200_s2 X20000_A1_s0 X20000_A1_s1 X20000_A1_s2 ;;
   gather) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_t200_game \
     --h1_against=A1 --note="PickCube-v1, the first 5 of the 10 clean demos, the mirror recipe (3000 offline steps, training seeds 0-2); A0 and A0_dir_outcome_sceptical with a frozen Teacher trained with the same flags on 200 clean demos (--teacher_lr=0), A1 on the same Learners; D_E the 5 demos; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_mirror_teacher200_commands.sh (run)." \
     --runs="{\"A0_dir_outcome_sceptical (200-demo Teacher)\": \"$G/A0dir_t200_s{seed}\", \"A0 (200-demo Teacher)\": \"$G/A0_t200_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}"
