@@ -14,9 +14,10 @@
 # edit the tree while it runs):
 #   bash docs/results/pickcube_mirror_teacher200_commands.sh run & bash docs/results/pickcube_mirror_teacher200_commands.sh run &
 #   bash docs/results/pickcube_mirror_teacher200_commands.sh gather
-# The direction preset and A1 resumed to 20 000 env steps (two lanes, then gather with GAME_STEPS=20000 for the fresh
-# scenes' folder names; the 10k figures stay in the games' evals):
+# The direction preset and A1 resumed to 20 000 env steps (two lanes; the 10k checkpoints and figures stay), then
+# gathered for the seeds that finished (SEEDS, default [0,1]: the session had time for those):
 #   bash docs/results/pickcube_mirror_teacher200_commands.sh extend & bash docs/results/pickcube_mirror_teacher200_commands.sh extend &
+#   bash docs/results/pickcube_mirror_teacher200_commands.sh gather_extend
 source docs/results/pickcube_n10_lib.sh  # collect, waitfor, run_queue, OMP_NUM_THREADS=1, D
 C=outputs/mirror_t200/claims G=outputs/mirror_t200/games M=outputs/mirror_t200
 mkdir -p $C $G
@@ -91,6 +92,9 @@ case $1 in
     fresh_offline A0_t200_s0 A0_t200_s1 A0_t200_s2 fresh_A0dir_t200 fresh_A1 fresh_A0_t200 fresh_A0dir_t200_5k \
     fresh_A1_5k ;;
   extend) run_queue X20000_A0dir_t200_s0 X20000_A0dir_t200_s1 X20000_A0dir_t200_s2 X20000_A1_s0 X20000_A1_s1 X20000_A1_s2 ;;
+  gather_extend) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1]}" --name=pickcube_mirror_t200_game_20k \
+    --h1_against=A1 --note="The games of pickcube_mirror_t200_game.json (the direction preset with the frozen 200-demo Teacher, and A1) resumed to 20 000 env steps (step extend); seeds ${SEEDS:-[0,1]}; 30 report episodes every 5000." \
+    --runs="{\"A0_dir_outcome_sceptical (200-demo Teacher)\": \"$G/A0dir_t200_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}" ;;
   gather) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_t200_game \
     --h1_against=A1 --note="PickCube-v1, the first 5 of the 10 clean demos, the mirror recipe (3000 offline steps, training seeds 0-2); A0 and A0_dir_outcome_sceptical with a frozen Teacher trained with the same flags on 200 clean demos (--teacher_lr=0), A1 on the same Learners; D_E the 5 demos; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_mirror_teacher200_commands.sh (run)." \
     --runs="{\"A0_dir_outcome_sceptical (200-demo Teacher)\": \"$G/A0dir_t200_s{seed}\", \"A0 (200-demo Teacher)\": \"$G/A0_t200_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}"
