@@ -67,11 +67,10 @@ def main() -> None:
               "missing": missing}
     labels = list(table)
     if args.h1_against in table and labels[0] != args.h1_against:
-        result["h1"] = {"a0": labels[0], "a1": args.h1_against,
-                        **h1(table[labels[0]]["curve"], table[args.h1_against]["curve"])}
-        # several Teacher variants beside one A1: each one's H1 figures, not only the first's
+        # several Teacher variants beside one A1: each one's H1 figures; `h1` names the first's
         result["h1_each"] = {label: h1(table[label]["curve"], table[args.h1_against]["curve"])
                              for label in labels if label != args.h1_against and "from" not in table[label]}
+        result["h1"] = {"a0": labels[0], "a1": args.h1_against, **result["h1_each"][labels[0]]}
     args.output_dir.mkdir(parents=True, exist_ok=True)
     out = args.output_dir / f"{args.name}.json"
     out.write_text(json.dumps(result, indent=2))
