@@ -198,6 +198,21 @@ def test_frame_rows_and_extra_task_critic_updates_play(tmp_path):
     assert online["num_steps"].max() == game.policy.config.n_action_steps
     assert summary["task_critic_updates"] == 3 * summary["learner_updates"] // game.cfg.updates_per_segment > 0
 
+def test_a_frozen_teacher_is_not_stepped(tmp_path):
+    """`--teacher_lr=0` (a transplanted Teacher held fixed): no Teacher step runs and no Teacher parameter moves,
+    while the Learner and the coupling play on; at its default step size the Teacher takes `teacher_steps` steps per
+    Learner update, counted in the summary."""
+    frozen = Game(tiny_game(tmp_path / "frozen", preset="A0", teacher_lr=0.0))
+    before = {k: v.clone() for k, v in frozen.policy.teacher.named_parameters()}
+    summary = frozen.run()
+    assert summary["learner_updates"] > 0 and summary["teacher_updates"] == 0
+    assert all(torch.equal(before[k], v) for k, v in frozen.policy.teacher.named_parameters())
+    assert any(r.get("coupling/beta_mean", 0) > 0 for r in metric_rows(tmp_path / "frozen"))
+    playing = Game(tiny_game(tmp_path / "playing", preset="A0"))
+    summary = playing.run()
+    assert summary["teacher_updates"] == summary["learner_updates"] * playing.cfg.teacher_steps > 0
+
+
 
 def test_per_module_clip_plays_and_logs_each_modules_norm(tmp_path):
     """`--grad_clip=per_module`: the game runs, and each logged update names the five modules' norms, whose

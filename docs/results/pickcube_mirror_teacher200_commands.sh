@@ -18,6 +18,8 @@
 # gathered for the seeds that finished (SEEDS, default [0,1]: the session had time for those):
 #   bash docs/results/pickcube_mirror_teacher200_commands.sh extend & bash docs/results/pickcube_mirror_teacher200_commands.sh extend &
 #   bash docs/results/pickcube_mirror_teacher200_commands.sh gather_extend
+# extend also puts the 20k checkpoints of all three seeds on the 100 fresh scenes (fresh_*_20k), which gather adds to
+# pickcube_mirror_t200_fresh.json; SEEDS=[0,1,2] gather_extend then gives the 20k chart over three seeds.
 source docs/results/pickcube_n10_lib.sh  # collect, waitfor, run_queue, OMP_NUM_THREADS=1, D
 C=outputs/mirror_t200/claims G=outputs/mirror_t200/games M=outputs/mirror_t200
 mkdir -p $C $G
@@ -53,6 +55,7 @@ fresh() {  # name: 100 fresh scenes (7e6) for seeds 0-2 of the Learners (offline
     --output_dir=$M/fresh --name=$1 --checkpoints="[$(for s in 0 1 2; do
       case $1 in offline) printf '%s,' $M/learner_s$s/checkpoints/last/pretrained_model ;;
                  *_5k) printf '%s,' $(ls -d $G/${1%_5k}_s$s/checkpoints/0000050* | head -1)/pretrained_model ;;
+                 *_20k) printf '%s,' $G/${1%_20k}_s$s/checkpoints/000020000/pretrained_model ;;
                  *) printf '%s,' $G/$1_s$s/checkpoints/$(printf %09d $STEPS)/pretrained_model ;; esac; done | sed 's/,$//')]" \
     > outputs/logs/mirror_t200_fresh_$1.log 2>&1
 }
@@ -82,6 +85,7 @@ deps() {
     A1_s*) echo learner_s$s ;;
     A0_t200_s*|A0dir_t200_s*) echo ckpt_t200_s$s ;;
     fresh_offline) echo learner_s0 learner_s1 learner_s2 ;;
+    fresh_*_20k) m=${1#fresh_}; m=${m%_20k}; echo X20000_${m}_s0 X20000_${m}_s1 X20000_${m}_s2 ;;
     fresh_*) m=${1#fresh_}; m=${m%_5k}; echo ${m}_s0 ${m}_s1 ${m}_s2 ;;
     X20000_*) echo ${1#X20000_} ;;
   esac
@@ -91,7 +95,8 @@ case $1 in
     ckpt_t200_s0 ckpt_t200_s1 ckpt_t200_s2 A0dir_t200_s0 A1_s0 A0dir_t200_s1 A1_s1 A0dir_t200_s2 A1_s2 \
     fresh_offline A0_t200_s0 A0_t200_s1 A0_t200_s2 fresh_A0dir_t200 fresh_A1 fresh_A0_t200 fresh_A0dir_t200_5k \
     fresh_A1_5k ;;
-  extend) run_queue X20000_A0dir_t200_s0 X20000_A0dir_t200_s1 X20000_A0dir_t200_s2 X20000_A1_s0 X20000_A1_s1 X20000_A1_s2 ;;
+  extend) run_queue X20000_A0dir_t200_s0 X20000_A0dir_t200_s1 X20000_A0dir_t200_s2 X20000_A1_s0 X20000_A1_s1 X20000_A1_s2 \
+    fresh_A0dir_t200_20k fresh_A1_20k ;;
   gather_extend) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1]}" --name=pickcube_mirror_t200_game_20k \
     --h1_against=A1 --note="The games of pickcube_mirror_t200_game.json (the direction preset with the frozen 200-demo Teacher, and A1) resumed to 20 000 env steps (step extend); seeds ${SEEDS:-[0,1]}; 30 report episodes every 5000." \
     --runs="{\"A0_dir_outcome_sceptical (200-demo Teacher)\": \"$G/A0dir_t200_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}" ;;
@@ -104,7 +109,7 @@ import numpy as np
 M = "outputs/mirror_t200/fresh"
 out = {"task": "PickCube-v1", "demos": 5, "episodes": 100, "eval_seed": 7000000, "seeds": [0, 1, 2],
        "command": "bash docs/results/pickcube_mirror_teacher200_commands.sh run (two lanes), then ... gather", "groups": {}}
-for name in ("offline", "A1_5k", "A0dir_t200_5k", "A1", "A0_t200", "A0dir_t200"):
+for name in ("offline", "A1_5k", "A0dir_t200_5k", "A1", "A0_t200", "A0dir_t200", "A1_20k", "A0dir_t200_20k"):
     if not os.path.exists(f"{M}/{name}.json"):
         continue
     d = json.load(open(f"{M}/{name}.json"))
@@ -119,7 +124,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 names = list(out["groups"])
 labels = {"offline": "offline", "A1_5k": "A1 5k", "A0dir_t200_5k": "A0_dir_outcome\n_sceptical 5k", "A1": "A1 10k",
-          "A0_t200": "A0 10k", "A0dir_t200": "A0_dir_outcome\n_sceptical 10k"}
+          "A0_t200": "A0 10k", "A0dir_t200": "A0_dir_outcome\n_sceptical 10k", "A1_20k": "A1 20k",
+          "A0dir_t200_20k": "A0_dir_outcome\n_sceptical 20k"}
 fig, ax = plt.subplots(figsize=(1.4 * len(names) + 0.6, 3.4))
 g = [out["groups"][n] for n in names]
 ax.bar(range(len(names)), [x["success_once_mean"] * 100 for x in g], yerr=[x["success_once_std"] * 100 for x in g], capsize=4,

@@ -438,7 +438,7 @@ class Game:
     def update(self) -> dict | None:
         cfg = self.cfg
         row = self.players.learner_update(self.sample_batch())
-        if cfg.teacher == "learned":
+        if cfg.teacher == "learned" and not self.players.teacher_frozen:
             for _ in range(cfg.teacher_steps):
                 rows = self.players.expert_rows(self.expert_buffer.sample(cfg.teacher_batch_size, self.sampler), self.sampler)
                 row.update(self.players.teacher_update(rows))
@@ -471,7 +471,7 @@ class Game:
         return {
             "preset": self.cfg.preset, "description": self.preset_description, "task": self.cfg.env.task,
             "env_steps": self.state["env_step"], "learner_updates": self.players.updates,
-            "task_critic_updates": self.players.task_critic_updates,
+            "task_critic_updates": self.players.task_critic_updates, "teacher_updates": self.players.teacher_updates,
             "episodes": self.state["episodes"], "segments": self.state["segments"],
             "success_before": {k: evals[0][k] for k in ("success_once", "success_at_end")},
             "success_after": {k: after[k] for k in ("success_once", "success_at_end")},

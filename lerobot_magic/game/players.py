@@ -111,6 +111,11 @@ class Players:
         self.teacher_sched = self.teacher_schedule.scheduler(self.teacher_opt)
         self.updates = 0  # Learner updates of this game (drives the warm-up and the schedules)
         self.task_critic_updates = 0  # extra Q_task-only updates (cfg.task_critic_updates per decision)
+        self.teacher_updates = 0
+        # A Teacher at step size 0 (--teacher_lr=0: one transplanted from more demos, or a bad Teacher held fixed) cannot
+        # move, so its steps are skipped rather than paid for: AdamW at lr 0 leaves every parameter where it was, and
+        # the spectral norm's power iteration goes on in R_T's own passes.
+        self.teacher_frozen = cfg.teacher_lr == 0
         # The outcome coupling's A/B: its evidence, and per sub-env the episodes begun and whether the current one
         # has succeeded yet (sized at the first decision).
         self.trial = None
@@ -303,6 +308,7 @@ class Players:
         loss.backward()
         torch.nn.utils.clip_grad_norm_(p.teacher.parameters(), cfg.grad_clip_norm)
         self.teacher_opt.step()
+        self.teacher_updates += 1
         return info | {"teacher/lr": self.teacher_opt.param_groups[0]["lr"]}
 
     # ------------------------------------------------------------------ checkpoints
@@ -310,7 +316,7 @@ class Players:
         return {"learner_opt": self.learner_opt.state_dict(), "teacher_opt": self.teacher_opt.state_dict(),
                 "learner_sched": self.learner_sched.state_dict(), "teacher_sched": self.teacher_sched.state_dict(),
                 "task_critic_opt": self.task_critic_opt.state_dict(), "updates": self.updates,
-                "task_critic_updates": self.task_critic_updates,
+                "task_critic_updates": self.task_critic_updates, "teacher_updates": self.teacher_updates,
                 # The episode in progress is not resumed (the env resets); its sub-env starts the next on the arm
                 # it was given, and Thompson's draws go on from where they were.
                 "trial": None if self.trial is None else {
@@ -327,6 +333,7 @@ class Players:
         if "task_critic_opt" in state:  # checkpoints from before the extra Q_task updates lack it
             self.task_critic_opt.load_state_dict(state["task_critic_opt"])
             self.task_critic_updates = state["task_critic_updates"]
+        self.teacher_updates = state.get("teacher_updates", 0)  # not counted before 2026-12-24
         if self.trial is not None and state.get("trial") is not None:
             self.trial.load_state_dict(state["trial"])
             begun = state["trial"]["episodes_begun"]
