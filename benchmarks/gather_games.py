@@ -19,6 +19,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from game_presets import h1, plot, runs_row
 
 from lerobot_magic.scripts.cli import parse_config
@@ -32,11 +33,41 @@ class GatherConfig:
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
     name: str = "games"
     h1_against: str | None = None  # a label: H1's figures for the other labels against this one
+    # Read each run as it stood at this env step (a game resumed past it keeps its earlier evaluations; `up_to`)
+    up_to: int | None = None
     # Rows of earlier results files to show beside these runs: results file -> its labels (the same checkpoints and
     # evaluation seeds, run in an earlier session). They are copied as they are, marked with the file they came from.
     earlier: dict[str, list[str]] = field(default_factory=dict)
     note: str = ""  # what the runs are, stored in the results file
     output_dir: Path = REPO_ROOT / "docs" / "results"
+
+
+def up_to(summary: dict, env_steps: int | None, path: Path) -> dict:
+    """The summary as it read at `env_steps`, for a game resumed past it: its evaluations up to that point (rounded to
+    100 steps, as `curve` reads them), success_after the last of them, and beta and the outcome trial as the run's
+    metrics.jsonl logged them at its last row at or before the point (the trial's counts lag the point by the rows
+    logged after the last update of that row: one or two episodes); wall_s stays the whole run's."""
+    if env_steps is None:
+        return summary
+    evals = [e for e in summary["evals"] if round(e["env_step"], -2) <= env_steps]
+    if not evals or round(evals[-1]["env_step"], -2) != env_steps:
+        raise SystemExit(f"benchmarks/gather_games.py: {path} has no evaluation at --up_to={env_steps}; its points are "
+                         f"{[e['env_step'] for e in summary['evals']]}")
+    out = {**summary, "evals": evals, "success_after": {k: evals[-1][k] for k in ("success_once", "success_at_end")},
+           "env_steps": env_steps}
+    metrics = path.parent / "metrics.jsonl"
+    rows = [json.loads(line) for line in metrics.read_text().splitlines()] if metrics.exists() else []
+    rows = [r for r in rows if r["env_step"] <= env_steps]
+    betas = [r["coupling/beta_mean"] for r in rows if "coupling/beta_mean" in r]
+    if betas:
+        out["beta"] = {"mean": float(np.mean(betas)), "std": float(np.std(betas)), "last": betas[-1]}
+    trial = [r for r in rows if "trial/plain_episodes" in r]
+    if summary.get("outcome_trial") is not None and trial:
+        t = trial[-1]
+        out["outcome_trial"] = {"successes": [t["trial/plain_successes"], t["trial/steered_successes"]],
+                                "episodes": [t["trial/plain_episodes"], t["trial/steered_episodes"]],
+                                "beta": t["coupling/outcome_beta"]}
+    return out
 
 
 def main() -> None:
@@ -50,7 +81,7 @@ def main() -> None:
         if absent:
             missing[label] = absent
             continue
-        per_seed = [json.loads(p.read_text()) for p in paths]
+        per_seed = [up_to(json.loads(p.read_text()), args.up_to, p) for p in paths]
         first = first or per_seed[0]
         table[label] = {**runs_row(per_seed, per_seed[0]["description"]), "runs": [str(p.parent) for p in paths]}
     if not table:

@@ -202,6 +202,23 @@ def test_gather_games_reports_mean_and_std_over_seeds_and_names_unfinished_runs(
                                       f"--output_dir={tmp_path / 'out'}"])
     with pytest.raises(SystemExit, match=r"has no rows \['a7'\]"):
         gather_games.main()
+    # a run resumed past the figure's budget is read as it stood at --up_to; a point it never evaluated is refused
+    monkeypatch.setattr(sys, "argv", ["gather_games.py", f"--runs={json.dumps({'a0': str(tmp_path / 'a0_s{seed}')})}",
+                                      "--seeds=[0,1]", "--name=early", "--up_to=0", f"--output_dir={tmp_path / 'out'}"])
+    gather_games.main()
+    early = json.loads((tmp_path / "out" / "early.json").read_text())
+    assert early["env_steps"] == 0 and early["presets"]["a0"]["curve"]["env_step"] == [0]
+    assert early["presets"]["a0"]["success_once_after"] == pytest.approx(0.3)
+    # beta as the run's metrics logged it up to that point, not the whole run's
+    for seed in (0, 1):
+        rows = [{"env_step": 0, "coupling/beta_mean": 0.2}, {"env_step": 4000, "coupling/beta_mean": 0.9}]
+        (tmp_path / f"a0_s{seed}" / "metrics.jsonl").write_text("\n".join(json.dumps(r) for r in rows))
+    gather_games.main()
+    assert json.loads((tmp_path / "out" / "early.json").read_text())["presets"]["a0"]["beta_mean"] == pytest.approx(0.2)
+    monkeypatch.setattr(sys, "argv", ["gather_games.py", f"--runs={json.dumps({'a0': str(tmp_path / 'a0_s{seed}')})}",
+                                      "--seeds=[0,1]", "--name=early", "--up_to=2500", f"--output_dir={tmp_path / 'out'}"])
+    with pytest.raises(SystemExit, match=r"a0_s0/summary.json has no evaluation at --up_to=2500"):
+        gather_games.main()
 
 
 def test_teacher_on_policy_splits_beta_by_whether_the_teacher_points_right():
