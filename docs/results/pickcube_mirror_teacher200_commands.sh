@@ -24,6 +24,8 @@
 # 200 clean ones, the same Learners and preset (A1 shared with the run above), then its games read at 10k:
 #   bash docs/results/pickcube_mirror_teacher200_commands.sh noisy & bash docs/results/pickcube_mirror_teacher200_commands.sh noisy &
 #   bash docs/results/pickcube_mirror_teacher200_commands.sh gather_noisy; bash docs/results/pickcube_mirror_teacher200_commands.sh gather
+# and its count-matched control, a Teacher from the first 50 of the 200 clean demos (gather_noisy and gather show it too):
+#   bash docs/results/pickcube_mirror_teacher200_commands.sh clean50 & bash docs/results/pickcube_mirror_teacher200_commands.sh clean50 &
 # extend also puts the 20k checkpoints of all three seeds on the 100 fresh scenes (fresh_*_20k), which gather adds to
 # pickcube_mirror_t200_fresh.json; SEEDS=[0,1,2] gather_extend then gives the 20k chart over three seeds.
 source docs/results/pickcube_n10_lib.sh  # collect, waitfor, run_queue, OMP_NUM_THREADS=1, D
@@ -38,7 +40,7 @@ train_mirror() {  # out dataset num_demos seed eval_episodes: the mirror recipe 
     '--policy.state_columns=[7,8]' --policy.yaw_augmentation=positions --policy.mirror_augmentation=true \
     > outputs/logs/mirror_t200_$(basename $1).log 2>&1
 }
-ckpt() { case $1 in A1) echo $M/learner_s$2/checkpoints/last/pretrained_model ;; A0dir_nh) echo $M/ckpt_nh_s$2 ;;
+ckpt() { case $1 in A1) echo $M/learner_s$2/checkpoints/last/pretrained_model ;; A0dir_nh) echo $M/ckpt_nh_s$2 ;; A0dir_t50) echo $M/ckpt_t50_s$2 ;;
                *) echo $M/ckpt_t200_s$2 ;; esac; }
 play() {  # name seed [env_steps]: the game into $G/<name>_s<seed>; with env_steps, that game resumed to them (its
   # checkpoint holds the buffers, the players and the RNG)
@@ -51,7 +53,7 @@ play() {  # name seed [env_steps]: the game into $G/<name>_s<seed>; with env_ste
     rm -rf $out
   fi
   case $1 in A0_t200) extra=(--preset=A0 --teacher_lr=0) ;;
-             A0dir_t200|A0dir_nh) extra=(--preset=A0_dir_outcome_sceptical --teacher_lr=0) ;;
+             A0dir_t200|A0dir_nh|A0dir_t50) extra=(--preset=A0_dir_outcome_sceptical --teacher_lr=0) ;;
              A1) extra=(--preset=A1) ;; esac
   .venv/bin/magic-finetune --policy.path=$(ckpt $1 $2) --dataset_root=$D/pickcube_10 --dataset_repo_id=local/pickcube_10 \
     --num_demos=5 --eval_episodes=30 --rerun=off --progress=false --env_steps=$steps --eval_freq=5000 \
@@ -76,6 +78,11 @@ job() {
     learner_s*) train_mirror $M/$1 pickcube_10 5 $s 50 ;;
     teacher200_s*) train_mirror $M/$1 pickcube_200 200 $s 0 ;;
     teachernh_s*) train_mirror $M/$1 pickcube_nh50 50 $s 0 ;;
+    teacher50_s*) train_mirror $M/$1 pickcube_200 50 $s 0 ;;
+    ckpt_t50_s*) [ -d $M/ckpt_t50_s$s ] || .venv/bin/python benchmarks/transplant_teacher.py \
+      --learner=$M/learner_s$s/checkpoints/last/pretrained_model \
+      --teacher=$M/teacher50_s$s/checkpoints/last/pretrained_model --output=$M/ckpt_t50_s$s \
+      > outputs/logs/mirror_t200_transplant_t50_s$s.log 2>&1 ;;
     ckpt_nh_s*) [ -d $M/ckpt_nh_s$s ] || .venv/bin/python benchmarks/transplant_teacher.py \
       --learner=$M/learner_s$s/checkpoints/last/pretrained_model \
       --teacher=$M/teachernh_s$s/checkpoints/last/pretrained_model --output=$M/ckpt_nh_s$s \
@@ -84,7 +91,7 @@ job() {
       --learner=$M/learner_s$s/checkpoints/last/pretrained_model \
       --teacher=$M/teacher200_s$s/checkpoints/last/pretrained_model --output=$M/ckpt_t200_s$s \
       > outputs/logs/mirror_t200_transplant_s$s.log 2>&1 ;;
-    A0_t200_s*|A0dir_t200_s*|A0dir_nh_s*|A1_s*) play ${1%_s*} $s ;;
+    A0_t200_s*|A0dir_t200_s*|A0dir_nh_s*|A0dir_t50_s*|A1_s*) play ${1%_s*} $s ;;
     X20000_*) m=${1#X20000_}; play ${m%_s*} $s 20000 ;;
     fresh_*) fresh ${1#fresh_} ;;
     *) echo "no job named $1" >&2; return 2 ;;
@@ -98,6 +105,9 @@ deps() {
     teachernh_s*) echo cnh50 ;;
     ckpt_nh_s*) echo learner_s$s teachernh_s$s ;;
     A0dir_nh_s*) echo ckpt_nh_s$s ;;
+    teacher50_s*) echo c200 ;;
+    ckpt_t50_s*) echo learner_s$s teacher50_s$s ;;
+    A0dir_t50_s*) echo ckpt_t50_s$s ;;
     ckpt_t200_s*) echo learner_s$s teacher200_s$s ;;
     A1_s*) echo learner_s$s ;;
     A0_t200_s*|A0dir_t200_s*) echo ckpt_t200_s$s ;;
@@ -114,6 +124,8 @@ case $1 in
     fresh_A1_5k ;;
   noisy) run_queue cnh50 teachernh_s0 teachernh_s1 teachernh_s2 ckpt_nh_s0 ckpt_nh_s1 ckpt_nh_s2 A0dir_nh_s0 A0dir_nh_s1 \
     A0dir_nh_s2 fresh_A0dir_nh fresh_A0dir_nh_5k ;;
+  clean50) run_queue teacher50_s0 teacher50_s1 teacher50_s2 ckpt_t50_s0 ckpt_t50_s1 ckpt_t50_s2 A0dir_t50_s0 A0dir_t50_s1 \
+    A0dir_t50_s2 fresh_A0dir_t50 ;;
   extend) run_queue X20000_A0dir_t200_s0 X20000_A0dir_t200_s1 X20000_A0dir_t200_s2 X20000_A1_s0 X20000_A1_s1 X20000_A1_s2 \
     fresh_A0dir_t200_20k fresh_A1_20k ;;
   gather_extend) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1]}" --name=pickcube_mirror_t200_game_20k \
@@ -121,7 +133,7 @@ case $1 in
     --runs="{\"A0_dir_outcome_sceptical (200-demo Teacher)\": \"$G/A0dir_t200_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}" ;;
   gather_noisy) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_nh_game \
     --up_to=10000 --h1_against=A1 --note="The 5-demo mirror Learners of pickcube_mirror_t200_game.json with a frozen Teacher trained with the same flags on 50 noisy_high demos (step noisy), the direction preset; beside the 200-demo Teacher's game and A1 on the same Learners, read at 10 000 env steps; report seeds 3 000 000..., 30 episodes every 5000." \
-    --runs="{\"A0_dir_outcome_sceptical (50 noisy_high demos' Teacher)\": \"$G/A0dir_nh_s{seed}\", \"A0_dir_outcome_sceptical (200-demo Teacher)\": \"$G/A0dir_t200_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}" ;;
+    --runs="{\"A0_dir_outcome_sceptical (50 noisy_high demos' Teacher)\": \"$G/A0dir_nh_s{seed}\", \"A0_dir_outcome_sceptical (50 clean demos' Teacher)\": \"$G/A0dir_t50_s{seed}\", \"A0_dir_outcome_sceptical (200-demo Teacher)\": \"$G/A0dir_t200_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}" ;;
   gather) .venv/bin/python benchmarks/gather_games.py --seeds="${SEEDS:-[0,1,2]}" --name=pickcube_mirror_t200_game --up_to=10000 \
     --h1_against=A1 --note="PickCube-v1, the first 5 of the 10 clean demos, the mirror recipe (3000 offline steps, training seeds 0-2); A0 and A0_dir_outcome_sceptical with a frozen Teacher trained with the same flags on 200 clean demos (--teacher_lr=0), A1 on the same Learners; D_E the 5 demos; report seeds 3 000 000..., 30 episodes every 5000 env steps; commands in docs/results/pickcube_mirror_teacher200_commands.sh (run)." \
     --runs="{\"A0_dir_outcome_sceptical (200-demo Teacher)\": \"$G/A0dir_t200_s{seed}\", \"A0 (200-demo Teacher)\": \"$G/A0_t200_s{seed}\", \"A1\": \"$G/A1_s{seed}\"}"
@@ -131,7 +143,7 @@ import numpy as np
 M = "outputs/mirror_t200/fresh"
 out = {"task": "PickCube-v1", "demos": 5, "episodes": 100, "eval_seed": 7000000, "seeds": [0, 1, 2],
        "command": "bash docs/results/pickcube_mirror_teacher200_commands.sh run (two lanes), then ... gather", "groups": {}}
-for name in ("offline", "A1_5k", "A0dir_t200_5k", "A0dir_nh_5k", "A1", "A0_t200", "A0dir_t200", "A0dir_nh", "A1_20k",
+for name in ("offline", "A1_5k", "A0dir_t200_5k", "A0dir_nh_5k", "A1", "A0_t200", "A0dir_t200", "A0dir_nh", "A0dir_t50", "A1_20k",
              "A0dir_t200_20k"):
     if not os.path.exists(f"{M}/{name}.json"):
         continue
@@ -149,11 +161,12 @@ names = list(out["groups"])
 labels = {"offline": "offline", "A1_5k": "A1 5k", "A0dir_t200_5k": "A0_dir_outcome\n_sceptical 5k", "A1": "A1 10k",
           "A0_t200": "A0 10k", "A0dir_t200": "A0_dir_outcome\n_sceptical 10k", "A1_20k": "A1 20k",
           "A0dir_t200_20k": "A0_dir_outcome\n_sceptical 20k", "A0dir_nh_5k": "noisy Teacher\n5k",
-          "A0dir_nh": "noisy Teacher\n10k"}
+          "A0dir_nh": "noisy Teacher\n10k", "A0dir_t50": "50 clean demos'\nTeacher 10k"}
 fig, ax = plt.subplots(figsize=(1.4 * len(names) + 0.6, 3.4))
 g = [out["groups"][n] for n in names]
 ax.bar(range(len(names)), [x["success_once_mean"] * 100 for x in g], yerr=[x["success_once_std"] * 100 for x in g], capsize=4,
        color=["grey" if n == "offline" else "C1" if n.startswith("A1") else "C4" if n.startswith("A0dir_nh") else
+              "C5" if n.startswith("A0dir_t50") else
               "C0" if n.startswith("A0dir") else "C2" for n in names])
 for i, x in enumerate(g):
     ax.scatter([i] * len(x["per_seed"]), [p["success_once"] * 100 for p in x["per_seed"]], color="k", s=10, zorder=3)
@@ -164,5 +177,5 @@ ax.set_title("PickCube-v1 from 5 demos (mirror Learners), A0 with a frozen 200-d
 fig.tight_layout(); fig.savefig("docs/results/pickcube_mirror_t200_fresh.png", dpi=120)
 PY
   ;;
-  *) echo "usage: $0 run|gather|extend|gather_extend|noisy|gather_noisy" >&2; exit 2 ;;
+  *) echo "usage: $0 run|gather|extend|gather_extend|noisy|clean50|gather_noisy" >&2; exit 2 ;;
 esac
