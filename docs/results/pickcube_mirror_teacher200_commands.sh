@@ -172,8 +172,8 @@ for i, x in enumerate(g):
     ax.scatter([i] * len(x["per_seed"]), [p["success_once"] * 100 for p in x["per_seed"]], color="k", s=10, zorder=3)
 ax.axhline(95, color="r", lw=0.8, ls="--"); ax.set_ylim(60, 100.5); ax.set_ylabel("success_once (%)"); ax.grid(alpha=0.3, axis="y")
 ax.set_xticks(range(len(names)), [labels[n] for n in names], fontsize=7)
-ax.set_title("PickCube-v1 from 5 demos (mirror Learners), A0 with a frozen 200-demo (blue) or 50 noisy_high-demo (purple) "
-             "Teacher\n3 seeds x 100 fresh scenes from 7e6", fontsize=8)
+ax.set_title("PickCube-v1 from 5 demos (mirror Learners), A0 with a frozen Teacher from 200 clean (blue), 50 noisy_high "
+             "(purple) or 50 clean (brown) demos\n3 seeds x 100 fresh scenes from 7e6", fontsize=8)
 fig.tight_layout(); fig.savefig("docs/results/pickcube_mirror_t200_fresh.png", dpi=120)
 PY
   ;;
