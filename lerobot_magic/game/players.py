@@ -112,10 +112,6 @@ class Players:
         self.updates = 0  # Learner updates of this game (drives the warm-up and the schedules)
         self.task_critic_updates = 0  # extra Q_task-only updates (cfg.task_critic_updates per decision)
         self.teacher_updates = 0
-        # A Teacher at step size 0 (--teacher_lr=0: one transplanted from more demos, or a bad Teacher held fixed) cannot
-        # move, so its steps are skipped rather than paid for: AdamW at lr 0 leaves every parameter where it was, and
-        # the spectral norm's power iteration goes on in R_T's own passes.
-        self.teacher_frozen = cfg.teacher_lr == 0
         # The outcome coupling's A/B: its evidence, and per sub-env the episodes begun and whether the current one
         # has succeeded yet (sized at the first decision).
         self.trial = None
@@ -128,6 +124,13 @@ class Players:
         self.episode_succeeded: np.ndarray | None = None
         self.episode_steered: np.ndarray | None = None  # per sub-env, the arm of its current episode
         self.arm_rng = np.random.default_rng([cfg.seed, 1])  # Thompson allocation's draws, a stream of their own
+
+    @property
+    def teacher_frozen(self) -> bool:
+        """A Teacher at step size 0 (--teacher_lr=0: one transplanted from more demos, or a bad Teacher held fixed) cannot
+        move, so the game skips its steps rather than paying for them: AdamW at lr 0 leaves every parameter where it
+        was, and the spectral norm's power iteration goes on in R_T's own passes."""
+        return self.cfg.teacher_lr == 0
 
     # ------------------------------------------------------------------ observations
     def policy_obs(self, rows: dict[str, Tensor], prefix: str = "obs/") -> dict[str, Tensor]:
